@@ -128,7 +128,9 @@ def test_resume_errors_are_one_line(tmp_path, capsys):
 
 def test_resume_refuses_other_settings_and_versions(tmp_path, capsys, monkeypatch):
     settings = GenerateSettings(density=0.45, cells=2, sweeps=10, seed=1)
-    state = {"settings": asdict(settings), "engine": None}
+    start = fcc_packing(0.45, 2)
+    state = {"settings": asdict(settings), "engine": MonteCarlo(start, move=settings.move, seed=1), "start": start,
+             "start_record": {}, "wall": 0.0, "history": None, "track": None}
     ck.Checkpointer(tmp_path, "generate", 1.0).save(state)
     assert main(["generate", "--resume", str(tmp_path), "--sweeps", "20"]) == 2
     assert "--sweeps is 10, not 20.0" in capsys.readouterr().err

@@ -19,7 +19,9 @@ state's arrays and ``meta``, UTF-8 JSON ``{"format": "morphopack-checkpoint",
 morphopack}, "saved": unix time, "state": <tree>, "digest": sha256}``. The
 tree follows the closed grammar of :mod:`~morphopack.workflows.runtime.state_codec`
 (engines and packings are rebuilt from their attributes, checked against
-their class's schema and, for the Monte Carlo engine, its index invariants).
+their class's schema, then the whole state against itself and the run's
+settings: indices, shapes, positions, non-overlap, window counts against a
+recount; :mod:`~morphopack.workflows.runtime.state_checks`).
 The digest covers the JSON and every array's bytes: a truncated, corrupt or
 edited file is refused in one line before anything is rebuilt. Resuming
 needs the same versions (another numpy may draw other random numbers) and
@@ -41,6 +43,7 @@ import numpy as np
 from morphopack.analysis.atomic import atomic_write
 from morphopack.packing.errors import InputError
 from morphopack.workflows.runtime.deferred import on_commit
+from morphopack.workflows.runtime.state_checks import check_restored
 from morphopack.workflows.runtime.state_codec import CorruptState, decode, encode
 
 FILENAME = "checkpoint.npz"
@@ -185,12 +188,12 @@ def load_checkpoint(folder, command, name=FILENAME) -> dict:
         text = ", ".join(f"{k} {old} (now {new})" for k, (new, old) in mismatch.items())
         raise InputError(f"{path}: written with {text}; resume with the same versions for a bit-identical result")
     try:
-        state = decode(meta["state"], arrays)
+        state = _Saved.wrap(decode(meta["state"], arrays), path)
+        check_restored(command, state)
     except (CorruptState, InputError) as error:
-        raise InputError(f"{path}: not a valid checkpoint: {' '.join(str(error).split())}") from None
-    if not isinstance(state, dict):
-        raise InputError(f"{path}: not a valid checkpoint: its state is not a table")
-    return _Saved.wrap(state, path)
+        text = " ".join(str(error).split()).removeprefix(f"{path}: not a valid checkpoint: ")
+        raise InputError(f"{path}: not a valid checkpoint: {text}") from None
+    return state
 
 
 class _Saved(dict):

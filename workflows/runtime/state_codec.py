@@ -22,7 +22,10 @@ the annealing's arrays, window counts, packings) and their random generators.
 Anything else — an unknown tag or class, a missing or extra attribute, an
 attribute of another kind (an array where the class has a number, another
 dtype or dimension: the classes' schema, :func:`schema`), a missing array —
-is refused with :class:`CorruptState`, one line.
+is refused with :class:`CorruptState`, one line. Shapes and ranges the
+classes' own checks rely on are checked before an object is rebuilt, and the
+consistency of the whole state afterwards
+(:mod:`~morphopack.workflows.runtime.state_checks`).
 """
 
 from __future__ import annotations
@@ -37,6 +40,7 @@ import numpy as np
 from morphopack.analysis.histograms import WindowCounts, local_number_histograms
 from morphopack.packing.lattice import fcc_packing
 from morphopack.packing.montecarlo import MonteCarlo
+from morphopack.workflows.runtime.state_checks import check_fields
 
 #: Classes a state may hold: name in the file -> (module, attribute).
 CLASSES = {
@@ -49,6 +53,8 @@ CLASSES = {
     "Reference": ("morphopack.workflows.pipelines.reference", "Reference"),
     "TargetHistogram": ("morphopack.workflows.pipelines.reference", "TargetHistogram"),
     "TargetHistograms": ("morphopack.workflows.pipelines.reference", "TargetHistograms"),
+    "Container": ("morphopack.packing.container", "Container"),
+    "VoxelImage": ("morphopack.analysis.images", "VoxelImage"),
 }
 _DTYPE_KINDS = "biuf"
 _RNG_KEYS = {"bit_generator", "state", "has_uint32", "uinteger"}
@@ -194,6 +200,7 @@ def _generator(state, where):
 def _instance(name, values, where):
     cls = _class(name)
     check_schema(name, values, where)
+    check_fields(name, values, where)
     instance = object.__new__(cls)
     if hasattr(cls, "__setstate__") and not is_dataclass(cls):
         instance.__setstate__(values)
