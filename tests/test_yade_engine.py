@@ -81,9 +81,27 @@ def test_yade_run_equals_embedded_run(tmp_path, options, sweeps, per_call, calls
     assert stats["yade"]["trial_moves"] == round(sweeps * start.n)
     assert stats["yade"]["pyrunner_calls"] == calls == stats["yade"]["iterations"]
     assert stats["yade"]["bodies_equal_mirror"] and stats["yade"]["max_abs_difference"] == 0.0
+    assert stats["yade"]["body_copies"] == 1  # nothing read the bodies during the run: one copy, at the end
     assert stats["yade"]["version"] == yade_version()
     assert stats["yade"]["tags"]["description"] == "mc"
     assert (tmp_path / "yade.log").is_file()
+
+
+@needs_yade
+@pytest.mark.yade
+def test_recorder_reads_the_positions_of_its_iteration(tmp_path):
+    # 6 calls of 16 moves; the recorder engine reads the bodies every 2nd iteration, so the bodies are
+    # copied for it (and at the end), and each frame holds the state after the moves it records.
+    start = fcc_packing(0.45, 2)
+    final, stats = in_yade(start, 3.0, 0.5, tmp_path, move="metropolis", seed=4, record_every=2)
+    frames = np.load(tmp_path / "mc.frames.npz")
+    assert len(frames["iterations"]) == stats["yade"]["recorded_frames"] >= 2
+    assert stats["yade"]["body_copies"] <= stats["yade"]["recorded_frames"] + 1
+    for moves, positions in zip(frames["progress"], frames["positions"]):
+        reference = MonteCarlo(start, **{**OPTIONS, "move": "metropolis", "seed": 4})
+        reference.run_moves(int(moves))
+        assert 0 < moves <= 96 and np.array_equal(positions, reference.centres - start.lo)
+    assert np.array_equal(final.centres, embedded(start, 3.0, move="metropolis", seed=4).centres)
 
 
 @needs_yade

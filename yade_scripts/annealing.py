@@ -139,11 +139,11 @@ run = Annealing(start, control, steps=table.steps, d0=table.d0, alpha=table.alph
 origin = start.lo.copy()
 # Fixed spheres (no DOF integrated): only the annealing engine moves them. Body i is sphere i.
 sphereIds, wallIds = common.fixed_sphere_scene(start.centres - origin, start.radii, start.box_size, start.periodic)
-bodies = [O.bodies[i] for i in sphereIds]
+bodies = common.SphereBodies(sphereIds, lambda: run.packing.centres - origin, ('annealingRunner',))
 
 
 class AnnealingRunner:
-    """Advance the annealing by at most ``per_call`` trials per call and copy the centres to the bodies."""
+    """Advance the annealing by at most ``per_call`` trials per call; the bodies follow (common.SphereBodies)."""
 
     def __init__(self, run, per_call):
         self.run = run
@@ -157,7 +157,7 @@ class AnnealingRunner:
         if not self.finished():
             self.run.run(self.per_call)
             self.calls += 1
-            common.set_positions(bodies, self.run.packing.centres - origin)
+            bodies.moved()
         if self.finished():
             O.pause()
 
@@ -167,10 +167,11 @@ runner = AnnealingRunner(run, per_call)
 # The only engine (hard spheres: no contact law, no collider, no integrator).
 O.engines = [PyRunner(iterPeriod=1, initRun=True, command='runner.step()', label='annealingRunner')]
 O.run(-(-run.steps // per_call) + 1, True)
+bodies.sync()
 
 # ---------------------------------------------------------------- checks and outputs
 final = run.packing
-positions = common.body_positions(bodies)
+positions = bodies.positions()
 if not np.array_equal(positions, final.centres - origin):
     raise RuntimeError("YADE body positions differ from the annealing's centres")
 recount = histogram_distance(local_number_histograms(final, table.windows), targets, metric=table.metric)

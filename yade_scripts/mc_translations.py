@@ -6,9 +6,12 @@ file), spheres are picked at random and translated at random; a move is kept
 only if the sphere overlaps no other, |c_i − c_j| ≥ R_i + R_j. The moves are
 made by ``packing.montecarlo.MonteCarlo`` on its own copy of the centres (the
 *mirror*); a PyRunner advances it by ``sweeps_per_call`` sweeps (1 sweep = N
-trial moves) per YADE iteration and copies the centres into the bodies'
-``state.pos``. YADE holds the scene (periodic cell, spheres, walls), ready
-for viewing, saving or a DEM follow-up; the hard-sphere dynamics is the MC's.
+trial moves) per YADE iteration. The centres are copied into the bodies'
+``state.pos`` in bulk, and only when read: after a call if another engine or
+the viewer reads them, before each frame of the recorder, and at the end of
+the run (``yade_common.SphereBodies``). YADE holds the scene (periodic cell,
+spheres, walls), ready for viewing, saving or a DEM follow-up; the
+hard-sphere dynamics is the MC's.
 
 Run (from the repository root, with the project's interpreter so that YADE
 imports morphopack; Debian's /usr/bin/python3 lacks numba)::
@@ -50,6 +53,8 @@ seed              seed of the MC random stream (same seed, same result)
 target_acceptance acceptance aimed at when tuning the step
 tune_sweeps       sweeps spent tuning the step before the run
 skin              cell-list skin of the MC (length unit); None: default
+record_every      iterations (PyRunner calls) between frames of the recorder
+                  engine (body positions and trial moves done); 0: none
 out_dir           output folder, created if missing (relative: to the
                   current folder)
 
@@ -59,6 +64,8 @@ Outputs in out_dir, named from ``O.tags['description']`` (a table line) or
 <name>.txt         final packing, YADE text format (x y z r, box headers)
 <name>.stats.json  MonteCarlo.stats(), plus under "yade": version, O.tags,
                    parameters, engine counters and the body/mirror check
+<name>.frames.npz  record_every > 0: the recorder's frames (iterations,
+                   progress = trial moves done, positions, YADE coordinates)
 
 Packings periodic on all three axes become a periodic ``O.cell`` (box
 [0, L) in YADE coordinates = packing coordinates − lo); packings periodic on
@@ -72,11 +79,15 @@ cell", YADE 2023.02a), so such a scene would fail in any DEM follow-up.
 import math
 import os
 import sys
+import time
 
 import numpy as np
 
+scriptStarted = time.perf_counter()
 sys.path.insert(0, os.path.dirname(os.path.abspath(sys.argv[0])))
 import yade_common as common
+
+startup = common.process_age()
 
 with common.morphopack_imports(batch_hint=True):
     from morphopack.analysis.formats import read_packing, write_packing
@@ -102,13 +113,14 @@ readParamsFromTable(
     tune_sweeps=0,
     skin=None,
     chain_length=None,
+    record_every=0,
     out_dir='out/mc_translations',
 )
 from yade.params import table
 
 PARAMETER_NAMES = (
     'packing_file', 'density', 'cells', 'radius', 'sweeps', 'sweeps_per_call', 'move', 'step',
-    'repeats', 'seed', 'target_acceptance', 'tune_sweeps', 'skin', 'chain_length', 'out_dir',
+    'repeats', 'seed', 'target_acceptance', 'tune_sweeps', 'skin', 'chain_length', 'record_every', 'out_dir',
 )
 parameters = {name: getattr(table, name) for name in PARAMETER_NAMES}
 
@@ -116,11 +128,14 @@ if not (isinstance(table.sweeps, (int, float)) and math.isfinite(table.sweeps) a
     raise InputError(f"sweeps must be a finite number >= 0, got {table.sweeps!r}")
 if not (isinstance(table.sweeps_per_call, (int, float)) and math.isfinite(table.sweeps_per_call) and table.sweeps_per_call > 0):
     raise InputError(f"sweeps_per_call must be a finite number > 0, got {table.sweeps_per_call!r}")
+if not (isinstance(table.record_every, int) and table.record_every >= 0):
+    raise InputError(f"record_every must be an integer >= 0, got {table.record_every!r}")
 
 # Output names, fixed (and the folder made) before the run.
 tags, name, base = common.output_base(table.out_dir)
 packingPath = base + '.txt'
 statsPath = base + '.stats.json'
+framesPath = base + '.frames.npz'
 if table.packing_file and os.path.abspath(table.packing_file) == os.path.abspath(packingPath):
     raise InputError(f"output {packingPath} would overwrite the input packing; choose another out_dir or description")
 
@@ -158,18 +173,21 @@ sphereIds, wallIds = common.fixed_sphere_scene(mc.centres - origin, initial.radi
 
 
 class MirrorRunner:
-    """Advance the MC by a fixed number of trial moves per call; copy centres to bodies.
+    """Advance the MC by a fixed number of trial moves per call; the bodies follow (common.SphereBodies).
 
     The schedule is in trial moves, not sweeps, so that the calls add up to
     exactly T = round(sweeps·N) moves whatever sweeps_per_call is: call j
     makes m_j = min(M, T − Σ_{i<j} m_i) moves (MonteCarlo.run_moves), with
     M = max(1, round(sweeps_per_call·N)). The MC is chunk-invariant, so the
-    result is that of MonteCarlo.run(sweeps), bit for bit.
+    result is that of MonteCarlo.run(sweeps), bit for bit. After a call the
+    bodies are marked stale, and copied only if another engine or the viewer
+    reads them before the next call; the recorder and the end of the run
+    copy them when they read them.
     """
 
-    def __init__(self, mc, bodies, origin, sweeps, sweepsPerCall):
-        self.mc, self.bodies, self.origin = mc, bodies, origin
-        self.n = len(bodies)
+    def __init__(self, mc, bodies, sweeps, sweepsPerCall):
+        self.mc, self.bodies = mc, bodies
+        self.n = len(bodies.bodies)
         self.totalMoves = int(round(sweeps * self.n))
         self.movesPerCall = max(1, int(round(sweepsPerCall * self.n)))
         self.calls = -(-self.totalMoves // self.movesPerCall)
@@ -184,45 +202,42 @@ class MirrorRunner:
         self.mc.run_moves(moves)
         self.movesDone += moves
         self.callsDone += 1
-        self.writeBodies()
+        self.bodies.moved()
         if self.movesDone >= self.totalMoves:
             O.pause()
 
-    def expectedPositions(self):
-        """Mirror centres in YADE coordinates, N×3."""
-        return self.mc.centres - self.origin
 
-    def writeBodies(self):
-        common.set_positions(self.bodies, self.expectedPositions())
-
-    def bodyPositions(self):
-        return common.body_positions(self.bodies)
-
-
-mirror = MirrorRunner(mc, [O.bodies[i] for i in sphereIds], origin, table.sweeps, table.sweeps_per_call)
+bodies = common.SphereBodies(sphereIds, lambda: mc.centres - origin, ('mcRunner', 'recorder'))
+mirror = MirrorRunner(mc, bodies, table.sweeps, table.sweeps_per_call)
+recorder = common.PositionRecorder(bodies, lambda: mirror.movesDone, framesPath)
 
 # ---------------------------------------------------------------- engines
-# Only the MC engine. No ForceResetter/InteractionLoop: hard spheres have no
-# contact law, the MC rejects overlapping moves itself. No collider: the MC
-# keeps its own cell lists, and interactions would only cost time. No
-# NewtonIntegrator: positions are assigned, not integrated, so O.dt plays no
-# role. initRun=True makes the PyRunner act on the first iteration too, so
-# one iteration is one call.
+# The MC engine, and the recorder if record_every > 0. No ForceResetter/
+# InteractionLoop: hard spheres have no contact law, the MC rejects
+# overlapping moves itself. No collider: the MC keeps its own cell lists,
+# and interactions would only cost time. No NewtonIntegrator: positions are
+# assigned, not integrated, so O.dt plays no role. initRun=True makes the
+# PyRunner act on the first iteration too, so one iteration is one call.
 O.engines = [PyRunner(iterPeriod=1, initRun=True, command='mirror.step()', label='mcRunner')]
+if table.record_every:
+    O.engines += [PyRunner(iterPeriod=table.record_every, initRun=False, command='recorder.record()',
+                           label='recorder')]
 
+runStarted = time.perf_counter()
 if mirror.calls:
     O.run(mirror.calls, True)
+bodies.sync()
+runEnded = time.perf_counter()
 
 # ---------------------------------------------------------------- checks
 if mirror.movesDone != mirror.totalMoves:
     raise RuntimeError(f"the engine made {mirror.movesDone} of {mirror.totalMoves} trial moves")
-positions = mirror.bodyPositions()
-expected = mirror.expectedPositions()
+positions = bodies.positions()
+expected = mc.centres - origin
 maxDifference = float(np.max(np.abs(positions - expected)))
 if not np.array_equal(positions, expected):
     raise RuntimeError(f"YADE body positions differ from the MC mirror (max |difference| = {maxDifference!r})")
-radii = np.array([b.shape.radius for b in mirror.bodies])
-if not np.array_equal(radii, initial.radii):
+if not np.array_equal(bodies.radii(), initial.radii):
     raise RuntimeError("YADE sphere radii differ from the packing's")
 
 # ---------------------------------------------------------------- outputs
@@ -239,15 +254,22 @@ stats['yade'] = {
     'walls': len(wallIds),
     'volume_fraction': final.volume_fraction,
     'pyrunner_calls': mirror.callsDone,
+    'body_copies': bodies.copies,
+    'recorded_frames': len(recorder.iterations),
     'iterations': O.iter,
     'trial_moves': mirror.totalMoves,
     'moves_per_call': mirror.movesPerCall,
     'bodies_equal_mirror': True,
     'max_abs_difference': maxDifference,
     'packing': os.path.basename(packingPath),
+    # seconds: process start to this script (interpreter, YADE), the script to O.run (imports, numba
+    # kernels from their on-disk cache, MC state, scene), O.run with the body copies, the copies alone
+    'timings': {'startup': startup, 'setup': runStarted - scriptStarted, 'run': runEnded - runStarted,
+                'body_copies': bodies.copy_seconds},
 }
 
 common.write_json(statsPath, stats)
+recorder.save()
 
 print(f"mc_translations: {final.n} spheres, p = {final.volume_fraction:.6g}, {mirror.totalMoves} trial moves "
       f"in {mirror.callsDone} calls, acceptance {mc.acceptance:.4g}; wrote {packingPath} and {statsPath}")

@@ -14,6 +14,7 @@ import contextlib
 import json
 import os
 import re
+import time
 
 import numpy as np
 
@@ -66,37 +67,147 @@ def check_uniform_periodicity(packing, prefix=''):
 def fixed_sphere_scene(centres, radii, box, periodic):
     """Fixed spheres at ``centres`` (YADE coordinates, N×3) in a periodic cell or a six-walled box.
 
-    Periodic on every axis: O.cell is the box ``box`` (L_x, L_y, L_z);
-    otherwise six hard walls at the box faces 0 and L_k. The spheres are fixed
-    (no DOF integrated): only the script's engine moves them, by assignment.
-    Body ``sphere_ids[i]`` is sphere i.
+    :func:`fixed_spheres`, then :func:`box_scene`. Body ``sphere_ids[i]`` is sphere i.
 
     Returns
     -------
     (sphere_ids, wall_ids)
     """
+    sphere_ids = fixed_spheres(centres, radii)
+    return sphere_ids, box_scene(box, periodic)
+
+
+def fixed_spheres(centres, radii):
+    """Append fixed spheres (no DOF integrated: only the script's engine moves them, by assignment); their ids."""
+    return O.bodies.append([utils.sphere(Vector3(*c), float(r), fixed=True)
+                            for c, r in zip(centres.tolist(), radii.tolist())])
+
+
+def box_scene(box, periodic):
+    """The box (L_x, L_y, L_z): O.cell if periodic on every axis, else six hard walls at the faces 0 and L_k.
+
+    Returns the wall ids (none for a periodic cell).
+    """
     if periodic.all():
         O.periodic = True
         O.cell.setBox(Vector3(*box.tolist()))
-    sphere_ids = O.bodies.append([utils.sphere(Vector3(*c), float(r), fixed=True)
-                                  for c, r in zip(centres.tolist(), radii.tolist())])
     wall_ids = []
     if not periodic.any():
         for axis in range(3):
             wall_ids.append(O.bodies.append(utils.wall(0.0, axis, sense=1)))
             wall_ids.append(O.bodies.append(utils.wall(float(box[axis]), axis, sense=-1)))
-    return sphere_ids, wall_ids
+    return wall_ids
 
 
-def set_positions(bodies, centres):
-    """state.pos of body k = row k of ``centres`` (YADE coordinates, N×3)."""
-    for b, c in zip(bodies, centres.tolist()):
-        b.state.pos = Vector3(*c)
+class SphereBodies:
+    """The scene's sphere bodies as a copy of an engine's centres, refreshed in bulk and only when read.
+
+    An engine that moves the spheres by assignment (a PyRunner stepping a
+    numba kernel on its own arrays) need not copy every centre into
+    ``state.pos`` after each call: a copy costs about 1 µs per body (one
+    Python → C++ conversion each), as much as some 10 trial moves of the
+    kernel. :meth:`moved` marks the bodies stale and copies at once only if
+    something else reads them during the run — another engine in
+    ``O.engines`` (a recorder, a DEM engine) or the viewer; an engine of the
+    script that reads them calls :meth:`sync` first, and so does the end of
+    the run. The copy assigns each ``state.pos`` from a list of three floats
+    (exact: YADE's Real is a double), three times faster than building a
+    ``Vector3``.
+
+    Parameters
+    ----------
+    ids : sequence of int
+        Body ids; body ``ids[k]`` is sphere k (row k of the centres).
+    centres : callable
+        Returns the engine's current centres in YADE coordinates (N×3 array).
+    own_labels : iterable of str
+        Labels of the script's engines that do not read the bodies (the
+        stepping PyRunner) or call :meth:`sync` themselves (its recorder).
+    """
+
+    def __init__(self, ids, centres, own_labels):
+        self.bodies = [O.bodies[i] for i in ids]
+        self.states = [b.state for b in self.bodies]
+        self.centres = centres
+        self.own_labels = frozenset(own_labels)
+        self.stale = False
+        self.copies = 0
+        self.copy_seconds = 0.0
+
+    def read_during_run(self):
+        """Whether body positions are read between calls: by the viewer or by an engine not in ``own_labels``."""
+        import yade.runtime
+
+        return yade.runtime.hasDisplay or any(e.label not in self.own_labels and not e.dead for e in O.engines)
+
+    def moved(self):
+        """The engine moved the spheres: copy now if something reads the bodies during the run, else later."""
+        self.stale = True
+        if self.read_during_run():
+            self.sync()
+
+    def sync(self):
+        """Copy the engine's centres into the bodies if they changed since the last copy."""
+        if self.stale:
+            began = time.perf_counter()
+            for state, centre in zip(self.states, self.centres().tolist()):
+                state.pos = centre
+            self.stale = False
+            self.copies += 1
+            self.copy_seconds += time.perf_counter() - began
+
+    def positions(self):
+        """state.pos of the bodies, N×3 (what YADE holds, whether or not in sync)."""
+        return np.array([[p[0], p[1], p[2]] for p in (state.pos for state in self.states)])
+
+    def radii(self):
+        """Radii of the bodies' spheres, (N,)."""
+        return np.array([b.shape.radius for b in self.bodies])
 
 
-def body_positions(bodies):
-    """state.pos of the bodies, N×3."""
-    return np.array([[b.state.pos[0], b.state.pos[1], b.state.pos[2]] for b in bodies])
+class PositionRecorder:
+    """A recorder engine's work: every call, the bodies' positions (synced first) and the engine's progress.
+
+    ``record()`` is the command of a PyRunner placed after the stepping one;
+    :meth:`save` writes the frames, if any, to ``path`` (.npz, atomically):
+    ``iterations`` (O.iter of each frame), ``progress`` (``progress()`` then,
+    e.g. the trial moves done) and ``positions`` (frames × N × 3, YADE
+    coordinates).
+    """
+
+    def __init__(self, bodies, progress, path):
+        self.bodies, self.progress, self.path = bodies, progress, path
+        self.iterations, self.counts, self.frames = [], [], []
+
+    def record(self):
+        self.bodies.sync()
+        self.iterations.append(O.iter)
+        self.counts.append(self.progress())
+        self.frames.append(self.bodies.positions())
+
+    def save(self):
+        if not self.frames:
+            return
+        from morphopack.analysis.atomic import atomic_path
+
+        with atomic_path(self.path) as temporary:
+            np.savez(temporary, iterations=np.array(self.iterations, dtype=np.int64),
+                     progress=np.array(self.counts, dtype=np.int64), positions=np.array(self.frames))
+
+
+def process_age():
+    """Seconds since this process started (Linux ``/proc``; 10 ms resolution), None where unknown.
+
+    Read at the top of a script, it is the start-up of the interpreter and YADE.
+    """
+    try:
+        with open('/proc/self/stat', encoding='ascii') as handle:
+            started = int(handle.read().rsplit(')', 1)[1].split()[19])  # field 22, starttime (clock ticks)
+        with open('/proc/uptime', encoding='ascii') as handle:
+            uptime = float(handle.read().split()[0])
+    except (OSError, ValueError, IndexError):
+        return None
+    return max(0.0, uptime - started / os.sysconf('SC_CLK_TCK'))
 
 
 def write_json(path, data, indent=2):

@@ -61,8 +61,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--engine", default=DEFAULTS.engine, choices=ENGINES,
                         help="embedded numba kernel, or the same kernel as a PyRunner engine inside real YADE")
     parser.add_argument("--sweeps-per-call", type=float, default=DEFAULTS.sweeps_per_call,
-                        help="yade engine: sweeps done per PyRunner call (positions are written back to the "
-                        "YADE bodies after every call, which costs about 5 sweeps of MC)")
+                        help="yade engine: sweeps done per PyRunner call (the YADE bodies get the positions once, "
+                        "at the end, unless another YADE engine reads them after each call)")
     parser.add_argument("--rsa-attempts", type=int, default=DEFAULTS.rsa_attempts,
                         help="rsa: attempts per requested sphere before giving up as jammed")
     parser.add_argument("--track-every", type=float, default=DEFAULTS.track_every, metavar="K",

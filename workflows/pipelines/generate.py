@@ -168,16 +168,17 @@ def initial_packing(settings: GenerateSettings) -> Packing:
     return fcc_with_deletion(settings.density, cells, settings.from_density, settings.seed, settings.radius)
 
 
-def hard_sphere_start(settings: GenerateSettings):
+def hard_sphere_start(settings: GenerateSettings, workdir=None):
     """(start packing, its record for run.json): :func:`initial_packing` or :func:`jammed_start`.
 
     A ``--start`` file whose spheres overlap (or cross the walls) is refused
     unless ``resolve_overlaps`` is set; then :func:`packing.resolve.resolve_overlaps`
     pushes them apart (radii kept) and its record goes into run.json
-    (``resolve_overlaps``); a jammed start records ``jamming``.
+    (``resolve_overlaps``); a jammed start records ``jamming``. ``workdir``:
+    the folder of the YADE run of a jammed start with ``engine`` yade.
     """
     if settings.method == "jam" and settings.start is None:
-        return jammed_start(settings)
+        return jammed_start(settings, workdir)
     start = initial_packing(settings)
     if settings.start is None:
         return start, {}
@@ -197,25 +198,34 @@ def hard_sphere_start(settings: GenerateSettings):
     return resolution.packing, {"resolve_overlaps": resolution.as_dict()}
 
 
-def jammed_start(settings: GenerateSettings):
+def jammed_start(settings: GenerateSettings, workdir=None):
     """(packing, {"jamming": record}): N spheres compressed to jamming (:func:`morphopack.packing.jamming.jam`).
 
     The radii are ``settings.radii`` (a distribution, :mod:`morphopack.packing.radii`) times
     ``settings.radius``, or all ``settings.radius``; ``settings.density`` is a target that stops the
     compression when it is reached below jamming. A target above the jamming point gives the jammed
-    packing and a one-line warning with the density reached (an InputError with ``strict``).
+    packing and a one-line warning with the density reached (an InputError with ``strict``). With
+    ``engine`` yade the same compression runs as a YADE engine in ``workdir``
+    (:func:`morphopack.workflows.engines.yade_mc.run_jam_in_yade`, the same bits).
     """
     distribution = parse_distribution(settings.radii if settings.radii is not None else "1")
     radii = distribution.sample(settings.n, seed=settings.seed, scale=settings.radius)
-    result = jam(radii, periodic=(not settings.walls,) * 3, rate=settings.compression_rate or None,
-                 target_density=settings.density, seed=settings.seed)
-    if result.target_reached is False:
+    options = dict(rate=settings.compression_rate or None, target_density=settings.density, seed=settings.seed)
+    if settings.engine == "yade":
+        from morphopack.workflows.engines.yade_mc import run_jam_in_yade
+
+        packing, stats = run_jam_in_yade(radii, periodic=not settings.walls, workdir=workdir, **options)
+        summary = stats["jamming"]
+    else:
+        result = jam(radii, periodic=(not settings.walls,) * 3, **options)
+        packing, summary = result.packing, result.summary()
+    if summary["target_reached"] is False:
         message = (f"--density {settings.density:g} is above what these radii reach randomly: jammed at "
-                   f"p = {result.density:.4f}")
+                   f"p = {summary['density']:.4f}")
         if settings.strict:
             raise InputError(message + " (--strict)")
         warnings.warn(message, UserWarning, stacklevel=2)
-    return result.packing, {"jamming": result.summary()}
+    return packing, {"jamming": summary}
 
 
 def expected_spheres(settings: GenerateSettings) -> int:
@@ -308,16 +318,16 @@ def generate(settings: GenerateSettings, out_dir, progress=True, checkpoint_ever
     """
     settings.validate()
     check_memory(sphere_bytes(expected_spheres(settings)), f"generate: {expected_spheres(settings)} spheres")
+    if settings.engine == "yade":
+        find_binary("yade")  # before anything is written
     if resume is None:
-        start, start_record = hard_sphere_start(settings)
+        start, start_record = hard_sphere_start(settings, workdir=Path(out_dir) / "yade" / "jam")
         engine = MonteCarlo(start, **mc_options(settings))  # validates the start state
         state = {"settings": asdict(settings), "engine": engine, "start": start, "start_record": start_record,
                  "wall": 0.0, "history": None, "track": None}
     else:
         state = resume
         start, start_record, engine = state["start"], state["start_record"], state["engine"]
-    if settings.engine == "yade":
-        find_binary("yade")  # before anything is written
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     checkpointer = Checkpointer(out, "generate", checkpoint_every,
@@ -332,7 +342,8 @@ def generate(settings: GenerateSettings, out_dir, progress=True, checkpoint_ever
     if settings.track_every is not None:
         history = _run_tracked(engine, settings, state, checkpointer, snapshot, progress)
         final, stats = engine.packing, engine.stats()
-    elif settings.engine == "embedded":
+    elif settings.engine == "embedded" or (settings.method == "jam" and mc_sweeps(settings) == 0):
+        # (a jammed start made in YADE and no sweeps: nothing to run in a second YADE process)
         final, stats = _run_embedded(engine, mc_sweeps(settings), progress, checkpointer, snapshot)
     else:
         from morphopack.workflows.engines.yade_mc import run_mc_in_yade

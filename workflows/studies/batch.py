@@ -16,7 +16,11 @@ into ``DIR/<description>/``.
 ``morphopack compact`` runs and the ``<name>.json`` stats of dem_compress.py /
 dem_deposit.py jobs (yade-batch), whose packing is measured here with the
 same :func:`workflows.compact.measure`, so that every row has the same
-columns (:data:`COLUMNS`).
+columns (:data:`COLUMNS`). Folders holding no DEM job but the
+``<name>.stats.json`` of jamming.py jobs (yade_scripts/jamming_sweep.table)
+give the jamming table instead (:func:`collect_jamming`, :data:`JAM_COLUMNS`:
+φ, Q6, Z among non-rattlers, jammed by the certificate's counting and by
+the generator's force balance).
 """
 
 from __future__ import annotations
@@ -40,6 +44,12 @@ COLUMNS = (
     "job", "engine", "mode", "friction", "target_stress_Pa", "target_density", "n", "final_density",
     "final_density_global", "final_stress_Pa", "coordination", "coordination_non_rattlers", "rattler_fraction",
     "max_overlap_relative", "steps", "wall_time_s", "converged",
+)
+
+#: Columns of the jamming table (jamming.py jobs).
+JAM_COLUMNS = (
+    "job", "n", "compression_rate", "target_density", "density", "jammed", "generator_jammed", "q6", "z_backbone",
+    "rattler_fraction", "crystalline_fraction", "wall_time_s",
 )
 
 #: Table columns that are CompactSettings fields: the DEM vocabulary of morphopack.packing.dem, shared by the
@@ -154,19 +164,41 @@ def sweep(table, engine, out_dir, nproc=1, **overrides) -> list:
 def collect(folders) -> list:
     """Rows (dicts with :data:`COLUMNS`) of every job found below ``folders``, sorted by job."""
     rows = []
+    for path, data in _json_records(folders, "*.json"):
+        if path.name == "run.json" and "engine" in data and "final_density" in data:
+            rows.append(_row_from_run(path, data))
+        elif data.get("script") in ("dem_compress", "dem_deposit") and "packing" in data:
+            rows.append(_row_from_stats(path, data))
+    return sorted(rows, key=lambda row: row["job"])
+
+
+def collect_jamming(folders) -> list:
+    """Rows (dicts with :data:`JAM_COLUMNS`) of every jamming.py job below ``folders``, sorted by job."""
+    rows = []
+    for path, data in _json_records(folders, "*.stats.json"):
+        if data.get("script") == "jamming" and "certificate" in data:
+            jam, certificate, params = data["jamming"], data["certificate"], data.get("parameters", {})
+            rows.append({
+                "job": str(path.parent / Path(data["packing"]).stem), "n": jam["n"],
+                "compression_rate": params.get("compression_rate"), "target_density": params.get("density"),
+                "density": jam["density"], "jammed": certificate["jammed"], "generator_jammed": jam["jammed"],
+                "q6": certificate.get("q6"), "z_backbone": certificate["z_backbone"],
+                "rattler_fraction": certificate["rattler_fraction"],
+                "crystalline_fraction": certificate.get("crystalline_fraction"), "wall_time_s": jam["wall_time"],
+            })
+    return sorted(rows, key=lambda row: row["job"])
+
+
+def _json_records(folders, pattern):
+    """(path, dict) of every readable JSON object in a file matching ``pattern`` below ``folders``."""
     for folder in map(Path, folders):
-        for path in sorted(folder.rglob("*.json")):
+        for path in sorted(folder.rglob(pattern)):
             try:
                 data = json.loads(path.read_text(encoding="utf-8"))
             except (OSError, ValueError):
                 continue
-            if not isinstance(data, dict):
-                continue
-            if path.name == "run.json" and "engine" in data and "final_density" in data:
-                rows.append(_row_from_run(path, data))
-            elif data.get("script") in ("dem_compress", "dem_deposit") and "packing" in data:
-                rows.append(_row_from_stats(path, data))
-    return sorted(rows, key=lambda row: row["job"])
+            if isinstance(data, dict):
+                yield path, data
 
 
 def _row_from_run(path, data) -> dict:
@@ -189,21 +221,21 @@ def _row_from_stats(path, data) -> dict:
     return {name: row.get(name) for name in COLUMNS}
 
 
-def write_tables(rows, prefix) -> tuple[Path, Path]:
-    """PREFIX.csv and PREFIX.md (markdown table) of ``rows``; returns both paths."""
+def write_tables(rows, prefix, columns=COLUMNS) -> tuple[Path, Path]:
+    """PREFIX.csv and PREFIX.md (markdown table) of ``rows`` (``columns``); returns both paths."""
     prefix = Path(prefix)
     prefix.parent.mkdir(parents=True, exist_ok=True)
     csv_path, md_path = prefix.with_name(prefix.name + ".csv"), prefix.with_name(prefix.name + ".md")
     buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, fieldnames=COLUMNS, lineterminator="\n")
+    writer = csv.DictWriter(buffer, fieldnames=columns, lineterminator="\n")
     writer.writeheader()
     writer.writerows(rows)
     with atomic_write(csv_path) as handle:
         handle.write(buffer.getvalue())
     with atomic_write(md_path) as handle:
-        handle.write("| " + " | ".join(COLUMNS) + " |\n|" + "---|" * len(COLUMNS) + "\n")
+        handle.write("| " + " | ".join(columns) + " |\n|" + "---|" * len(columns) + "\n")
         for row in rows:
-            handle.write("| " + " | ".join(_cell(row.get(name)) for name in COLUMNS) + " |\n")
+            handle.write("| " + " | ".join(_cell(row.get(name)) for name in columns) + " |\n")
     return csv_path, md_path
 
 
@@ -224,7 +256,7 @@ def main(argv=None) -> int:
     run.add_argument("--engine", choices=("liggghts", "yade"), default="liggghts")
     run.add_argument("--np", type=int, default=1)
     run.add_argument("-o", "--output", type=Path, required=True, help="folder of the jobs (DIR/<description>/)")
-    merge = sub.add_parser("collect", help="merge run.json / dem stats of every job below the folders")
+    merge = sub.add_parser("collect", help="merge run.json / dem stats (or jamming stats) of every job below the folders")
     merge.add_argument("folders", type=Path, nargs="+")
     merge.add_argument("-o", "--output", type=Path, required=True, help="PREFIX: writes PREFIX.csv and PREFIX.md")
     args = parser.parse_args(argv)
@@ -234,10 +266,12 @@ def main(argv=None) -> int:
             folders, prefix = [args.output], args.output / "sweep"
         else:
             folders, prefix = args.folders, args.output
-        rows = collect(folders)
+        rows, columns = collect(folders), COLUMNS
         if not rows:
-            raise InputError(f"no job results (run.json or dem stats) below {', '.join(map(str, folders))}")
-        paths = write_tables(rows, prefix)
+            rows, columns = collect_jamming(folders), JAM_COLUMNS
+        if not rows:
+            raise InputError(f"no job results (run.json, dem or jamming stats) below {', '.join(map(str, folders))}")
+        paths = write_tables(rows, prefix, columns)
     except InputError as error:
         print(f"morphopack: error: {error}", file=sys.stderr)
         return 2
