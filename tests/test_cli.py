@@ -93,3 +93,12 @@ def test_help_explains_every_option():
                    "--radius", "--seed", "--engine", "--output"):
         assert option in proc.stdout
     assert "length units" in proc.stdout
+
+
+def test_a_closed_pipe_ends_quietly():
+    """``morphopack run --list | head -1``: the reader left before the listing; no traceback, status 128 + SIGPIPE."""
+    proc = subprocess.Popen([sys.executable, "-m", "morphopack.workflows.cli", "run", "--list"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc.stdout.close()  # before the interpreter has started: every write fails
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=120) == 141 and err == ""

@@ -11,6 +11,7 @@ import argparse
 import errno
 import os
 import re
+import signal
 import sys
 import warnings
 from pathlib import Path
@@ -69,7 +70,9 @@ def main(argv=None) -> int:
     error: ...``: a bad value, an unusable output path, a full disk, a
     request that does not fit in memory), 130 on Ctrl-C or SIGTERM (one
     line; the checkpoint is kept and named), 1 on an internal error (one
-    line; ``MORPHOPACK_DEBUG=1`` shows the traceback).
+    line; ``MORPHOPACK_DEBUG=1`` shows the traceback), 141 (128 + SIGPIPE, no
+    message, outputs left as they were) when the reader of the standard output
+    goes away (``morphopack run --list | head -1``).
 
     A command's outputs are checked, locked and kept safe before it runs
     (:func:`~morphopack.workflows.runtime.transaction.output_transaction`):
@@ -97,6 +100,9 @@ def _report(error, args, folders) -> int:
     """Print the one line of a failed command; return its exit status."""
     if isinstance(error, SystemExit):
         raise error
+    if isinstance(error, BrokenPipeError):  # the reader of stdout left (``| head -1``): stop quietly, as SIGPIPE does
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # nothing more to flush at exit
+        return 128 + signal.SIGPIPE
     if is_interrupt(error):
         print(f"morphopack: interrupted by {signal_name()}: {_interrupted(args, folders)}", file=sys.stderr)
         return 130
