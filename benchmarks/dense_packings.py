@@ -24,6 +24,11 @@ Generators:
   ~/.cache/morphopack), outside the repository. Without it the table says so.
 * YADE ``pack.randomPeriPack`` (frictional periodic compression), run by
   ``.venv/bin/python /usr/bin/yade -nx``; its spheres overlap a little.
+* ``morphopack compact`` with LIGGGHTS (workflows.pipelines.compact, deck
+  compress_packing.in): frictionless (μ = 0) isotropic compression of a
+  periodic random sequential addition at φ = 0.30 to the default mean
+  stress, at a small N (``--liggghts-n``, default 4000: a DEM run is slow);
+  its soft Hertz spheres overlap a little.
 
 Outputs benchmarks/results/dense_packings[_quick].md with φ against the rate
 (…_phi_rate.png) and g(r) (…_gr.png).
@@ -52,10 +57,14 @@ from _report import RESULTS, Machine, markdown_table, reset_peak_rss, rss_mb, sa
 
 from morphopack.analysis.jamming_certificate import certify  # noqa: E402
 from morphopack.analysis.order import radial_distribution  # noqa: E402
+from morphopack.analysis.formats import read_packing, write_packing  # noqa: E402
 from morphopack.analysis.overlap import check_overlaps  # noqa: E402
 from morphopack.packing.jamming import DEFAULT_RATE, jam  # noqa: E402
 from morphopack.packing.model import Packing  # noqa: E402
+from morphopack.packing.errors import InputError  # noqa: E402
 from morphopack.packing.radii import parse_distribution  # noqa: E402
+from morphopack.packing.rsa import random_sequential_addition  # noqa: E402
+from morphopack.workflows.pipelines.compact import CompactSettings, compact  # noqa: E402
 
 ENV_TARBALL = "MORPHOPACK_PACKING_GENERATION"
 YADE_SCRIPT = """
@@ -162,6 +171,24 @@ def run_yade(n, seed):
     return Packing(np.mod(spheres[:, :3], cell), spheres[:, 3], np.zeros(3), cell, np.ones(3, bool)), wall, cpu
 
 
+def run_liggghts(n, seed):
+    """``morphopack compact`` (LIGGGHTS, μ = 0) of an RSA start at φ = 0.30; (packing, wall, CPU s) or (None, why, None)."""
+    if shutil.which("liggghts") is None:
+        return None, "LIGGGHTS not installed", None
+    rsa = random_sequential_addition(0.30, n, seed=seed).packing
+    with tempfile.TemporaryDirectory() as folder:
+        start = Path(folder, "start.txt")
+        write_packing(rsa, start)
+        began, cpu = time.perf_counter(), children_cpu()
+        try:
+            compact(CompactSettings(packing=str(start), friction=0.0, seed=seed), Path(folder, "out"))
+        except InputError as error:
+            return None, f"LIGGGHTS compact failed: {str(error).splitlines()[0][:200]}", None
+        wall, cpu = time.perf_counter() - began, children_cpu() - cpu
+        packing = read_packing(Path(folder, "out", "packing.txt"))
+    return packing, wall, cpu
+
+
 def table(rows):
     header = ["generator", "protocol", "N", "wall (s)", "CPU (s)", "CPU × PG", "φ", "Q6", "Z_nr", "rattlers",
               "crystalline", "min gap / d", "jammed"]
@@ -234,6 +261,8 @@ def main(argv=None):
     parser.add_argument("--poly-n", type=int, default=None,
                         help="N of the lognormal (σ/⟨R⟩ = 0.2) run (default 2000, quick 500; 0: none)")
     parser.add_argument("--no-yade", action="store_true", help="skip YADE")
+    parser.add_argument("--liggghts-n", type=int, default=None,
+                        help="N of the LIGGGHTS compaction (default 4000, quick 500; 0: none)")
     parser.add_argument("--rates", type=int, default=4, help="full mode: how many of the rates None, 3e-2, 1e-2, "
                         "3e-3 to run, in that order")
     parser.add_argument("--seed", type=int, default=1)
@@ -271,6 +300,14 @@ def main(argv=None):
         else:
             rows.append(measure("YADE randomPeriPack", "frictional periodic compression", packing, wall, cpu))
             packings.append(("YADE randomPeriPack", packing))
+    liggghts_n = args.liggghts_n if args.liggghts_n is not None else (500 if args.quick else 4000)
+    if liggghts_n:
+        packing, wall, cpu = run_liggghts(liggghts_n, args.seed)
+        if packing is None:
+            notes.append(wall)
+        else:
+            rows.append(measure("morphopack compact (LIGGGHTS)", "μ = 0, periodic, from RSA φ 0.30", packing, wall,
+                                cpu))
     stem = "dense_packings_quick" if args.quick else "dense_packings"
     plots(stem, rate_rows, packings)
     text = [f"# Dense random packings (N = {n:,}, periodic)", "", machine.line(), "", table(rows), ""]

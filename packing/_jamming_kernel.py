@@ -146,29 +146,31 @@ def build_lists(x, r, box, ncell, skin, nbr, cnt, x_ref):
 
 
 @njit(cache=True)
-def forces(x, r, box, nbr, cnt, f, sums):
-    """Forces f (overwritten) and sums = (energy U, virial W = Σ (σ − d)·d, contacts, Σ overlaps).
+def forces(x, r, box, nbr, cnt, f, v, sums):
+    """Forces f (overwritten) and sums[:6] = (energy U, virial W = Σ (σ − d)·d, contacts, Σ overlaps, F·v, F·F),
+    sums[7] = the largest overlap.
 
     Faces count as contacts; their virial term is (overlap)·(centre–face
-    distance).
+    distance). The half lists hold only j > i, so f_i is final once row i
+    is done: the power F·v and F·F of FIRE are summed in the same pass.
     """
     n = x.shape[0]
     energy = 0.0
     virial = 0.0
     contacts = 0.0
     overlap = 0.0
-    for i in range(n):
-        f[i, 0] = 0.0
-        f[i, 1] = 0.0
-        f[i, 2] = 0.0
+    power = 0.0
+    f2 = 0.0
+    largest = 0.0
+    f[:, :] = 0.0
     for i in range(n):
         xi = x[i, 0]
         yi = x[i, 1]
         zi = x[i, 2]
         ri = r[i]
-        fx = 0.0
-        fy = 0.0
-        fz = 0.0
+        fx = f[i, 0]
+        fy = f[i, 1]
+        fz = f[i, 2]
         for k in range(cnt[i]):
             j = nbr[i, k]
             dx = _image(xi - x[j, 0], box, 0)
@@ -190,6 +192,7 @@ def forces(x, r, box, nbr, cnt, f, sums):
                 virial += ov * d
                 contacts += 1.0
                 overlap += ov
+                largest = max(largest, ov)
         for a in range(3):
             if box[3, a] > 0.0:
                 for side in range(2):
@@ -206,36 +209,40 @@ def forces(x, r, box, nbr, cnt, f, sums):
                         virial += ov * (ri - ov)
                         contacts += 1.0
                         overlap += ov
-        f[i, 0] += fx
-        f[i, 1] += fy
-        f[i, 2] += fz
+                        largest = max(largest, ov)
+        f[i, 0] = fx
+        f[i, 1] = fy
+        f[i, 2] = fz
+        power += fx * v[i, 0] + fy * v[i, 1] + fz * v[i, 2]
+        f2 += fx * fx + fy * fy + fz * fz
     sums[0] = energy
     sums[1] = virial
     sums[2] = contacts
     sums[3] = overlap
+    sums[4] = power
+    sums[5] = f2
+    sums[7] = largest
 
 
 @njit(cache=True)
-def _fresh(x, r, box, ncell, skin, nbr, cnt, x_ref, moved2, grown):
-    """Rebuild the lists when 2·√moved2 + 2·grown ≥ skin; False when a list would overflow K."""
-    if 2.0 * math.sqrt(moved2) + 2.0 * grown >= skin:
-        return build_lists(x, r, box, ncell, skin, nbr, cnt, x_ref) <= nbr.shape[1]
-    return True
-
-
-@njit(cache=True)
-def fire_minimise(x, r, box, ncell, skin, nbr, cnt, x_ref, max_steps, energy_zero, overlap_floor, force_tol,
-                  dt_start, dt_max, sums):
+def fire_minimise(x, r, box, ncell, skin, nbr, cnt, x_ref, max_steps, energy_zero, overlap_floor, largest_stop,
+                  force_tol, dt_start, dt_max, sums):
     """FIRE 2.0 minimisation of U at fixed radii (Bitzek et al. 2006; Guénolé et al. 2020, semi-implicit Euler).
 
     Stops at the first of: U/N < ``energy_zero``, or after 100 steps a mean
-    overlap per contact below ``overlap_floor`` (status ZERO_ENERGY: no
-    contact is left, or the overlaps drain far below the pressure sought: the
-    state is unjammed); rms force below ``force_tol``
+    overlap per contact below ``overlap_floor``, or the largest overlap below
+    ``largest_stop`` (status ZERO_ENERGY: no contact is left, or the overlaps
+    drain far below the pressure sought: the state is unjammed); rms force below ``force_tol``
     times the mean contact force Σ overlaps / contacts (BALANCED: a force
     network in mechanical equilibrium); ``max_steps`` steps (STEP_LIMIT); a
     list overflow (LIST_OVERFLOW, the state kept: grow ``nbr`` and call
-    again). ``sums`` receives the final (U, W, contacts, Σ overlaps).
+    again). ``sums`` receives the final (U, W, contacts, Σ overlaps, F·v, F·F),
+    sums[6] the number of list builds and sums[7] the largest overlap.
+
+    One step is two passes over the spheres: the forces (with F·v and F·F)
+    and the update v ← (1 − α)(v + Δt·F) + α·|v + Δt·F|·F/|F|,
+    x ← x + Δt·v, where |v + Δt·F|² = |v|² + 2Δt·F·v + Δt²·|F|² comes from
+    the sums of the force pass.
 
     Returns (status, steps).
     """
@@ -244,25 +251,26 @@ def fire_minimise(x, r, box, ncell, skin, nbr, cnt, x_ref, max_steps, energy_zer
     f = np.zeros((n, 3))
     if build_lists(x, r, box, ncell, skin, nbr, cnt, x_ref) > nbr.shape[1]:
         return LIST_OVERFLOW, 0
-    forces(x, r, box, nbr, cnt, f, sums)
+    builds = 1.0
+    forces(x, r, box, nbr, cnt, f, v, sums)
     dt = dt_start
     alpha = _ALPHA0
     positive = 0
     step = 0
+    v2 = 0.0
     while True:
+        sums[6] = builds
         mean_force = sums[3] / sums[2] if sums[2] > 0.0 else 0.0
-        if sums[0] < energy_zero * n or (step > 100 and mean_force < overlap_floor):
+        if sums[0] < energy_zero * n or (step > 100 and mean_force < overlap_floor) or sums[7] < largest_stop:
             return ZERO_ENERGY, step
-        power = 0.0
-        f2 = 0.0
-        for i in range(n):
-            for a in range(3):
-                power += f[i, a] * v[i, a]
-                f2 += f[i, a] * f[i, a]
+        power = sums[4]
+        f2 = sums[5]
         if math.sqrt(f2 / n) < force_tol * mean_force:
             return BALANCED, step
         if step >= max_steps:
             return STEP_LIMIT, step
+        back = 0.0  # x ← x − back·v, then v ← 0, on an uphill step
+        keep = 1.0
         if power > 0.0:
             positive += 1
             if positive > _N_DELAY:
@@ -273,29 +281,33 @@ def fire_minimise(x, r, box, ncell, skin, nbr, cnt, x_ref, max_steps, energy_zer
             if step >= _N_DELAY:
                 dt = max(dt * _F_DEC, 0.02 * dt_start)
                 alpha = _ALPHA0
-            for i in range(n):
-                for a in range(3):
-                    x[i, a] -= 0.5 * dt * v[i, a]
-                    v[i, a] = 0.0
-        v2 = 0.0
-        for i in range(n):
-            for a in range(3):
-                v[i, a] += dt * f[i, a]
-                v2 += v[i, a] * v[i, a]
-        mix = alpha * math.sqrt(v2 / f2) if f2 > 0.0 else 0.0
+            back = 0.5 * dt
+            keep = 0.0
+            v2 = 0.0
+            power = 0.0
+        w2 = max(v2 + 2.0 * dt * power + dt * dt * f2, 0.0)  # |v + dt·F|²
+        mix = alpha * math.sqrt(w2 / f2) if f2 > 0.0 else 0.0
+        damp = 1.0 - alpha
         moved2 = 0.0
+        v2 = 0.0
         for i in range(n):
             m = 0.0
             for a in range(3):
-                v[i, a] = (1.0 - alpha) * v[i, a] + mix * f[i, a]
-                x[i, a] += dt * v[i, a]
+                x[i, a] -= back * v[i, a]
+                w = damp * (keep * v[i, a] + dt * f[i, a]) + mix * f[i, a]
+                v[i, a] = w
+                v2 += w * w
+                x[i, a] += dt * w
                 d = x[i, a] - x_ref[i, a]
                 m += d * d
             moved2 = max(moved2, m)
         step += 1
-        if not _fresh(x, r, box, ncell, skin, nbr, cnt, x_ref, moved2, 0.0):
-            return LIST_OVERFLOW, step
-        forces(x, r, box, nbr, cnt, f, sums)
+        if 2.0 * math.sqrt(moved2) >= skin:
+            if build_lists(x, r, box, ncell, skin, nbr, cnt, x_ref) > nbr.shape[1]:
+                sums[6] = builds
+                return LIST_OVERFLOW, step
+            builds += 1.0
+        forces(x, r, box, nbr, cnt, f, v, sums)
 
 
 @njit(cache=True)
@@ -305,8 +317,8 @@ def compress_md(x, v, r, box, ncell, skin, nbr, cnt, x_ref, temperature, growth,
 
     Each step multiplies the radii by (1 + growth·dt) (growth: relative
     diameter growth per unit time) and rescales the velocities so that
-    Σ m·v² = 3·(N − 1)·T (isokinetic). Stops when the volume fraction
-    reaches ``density_stop`` (DENSITY_REACHED), when the compressibility
+    Σ m·v² = 3·(N − 1)·T (isokinetic; the factor is applied with the next
+    step's first half kick). Stops when the volume fraction reaches ``density_stop`` (DENSITY_REACHED), when the compressibility
     factor Z = P·V/(N·T) = 1 + W/(3·N·T) reaches ``pressure_stop``
     (PRESSURE_REACHED: the fluid has arrested), after ``max_steps`` steps
     (STEP_LIMIT), or on a list overflow (LIST_OVERFLOW).
@@ -319,7 +331,7 @@ def compress_md(x, v, r, box, ncell, skin, nbr, cnt, x_ref, temperature, growth,
     f = np.zeros((n, 3))
     if build_lists(x, r, box, ncell, skin, nbr, cnt, x_ref) > nbr.shape[1]:
         return LIST_OVERFLOW, 0, 0
-    forces(x, r, box, nbr, cnt, f, sums)
+    forces(x, r, box, nbr, cnt, f, v, sums)
     factor = 1.0 + growth * dt
     r_max = 0.0
     for i in range(n):
@@ -328,6 +340,7 @@ def compress_md(x, v, r, box, ncell, skin, nbr, cnt, x_ref, temperature, growth,
     kinetic = 3.0 * (n - 1) * temperature
     written = 0
     step = 0
+    c = 1.0  # isokinetic rescaling of the last step, applied with the next half kick
     while True:
         if step % sample_every == 0 or step >= max_steps:
             cubes = 0.0
@@ -350,7 +363,7 @@ def compress_md(x, v, r, box, ncell, skin, nbr, cnt, x_ref, temperature, growth,
         for i in range(n):
             m = 0.0
             for a in range(3):
-                v[i, a] += 0.5 * dt * f[i, a]
+                v[i, a] = c * v[i, a] + 0.5 * dt * f[i, a]
                 x[i, a] += dt * v[i, a]
                 d = x[i, a] - x_ref[i, a]
                 m += d * d
@@ -362,16 +375,13 @@ def compress_md(x, v, r, box, ncell, skin, nbr, cnt, x_ref, temperature, growth,
             if build_lists(x, r, box, ncell, skin, nbr, cnt, x_ref) > nbr.shape[1]:
                 return LIST_OVERFLOW, step, written
             r_built = r_max
-        forces(x, r, box, nbr, cnt, f, sums)
+        forces(x, r, box, nbr, cnt, f, v, sums)
         v2 = 0.0
         for i in range(n):
             for a in range(3):
                 v[i, a] += 0.5 * dt * f[i, a]
                 v2 += v[i, a] * v[i, a]
         c = math.sqrt(kinetic / v2) if v2 > 0.0 else 1.0
-        for i in range(n):
-            for a in range(3):
-                v[i, a] *= c
 
 
 @njit(cache=True)

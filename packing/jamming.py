@@ -26,21 +26,31 @@ Protocol (:func:`jam`)
        Guénolé et al. 2020, Comput. Mater. Sci. 175, 109584) at fixed radii
        decides each φ: *unjammed* when the energy per sphere falls below
        10⁻²⁰·σ̄² or the mean overlap drains below p*/10 (no force network),
-       *jammed* when the forces balance (rms force below 10⁻³ of the mean
+       *jammed* when the forces balance (rms force below 10⁻² of the mean
        contact force) with a finite energy. The mean relative overlap of a
        jammed state, p = ⟨(σ_ij − d_ij)⟩/σ̄, grows linearly above the
        jamming point φ_J (harmonic spheres; O'Hern, Silbert, Liu & Nagel
-       2003, PRE 68, 011306), so the search is a secant on p(φ) aimed at p*/2,
-       p* = 3·10⁻⁵, from the jammed side, bracketed by bisection with the
-       unjammed states (O'Hern's protocol); every trial starts from the least
-       compressed jammed state, so all of them stay in one basin. It stops at
-       the first jammed state with p ≤ p*.
-    4. **Exact hard spheres.** That state is shrunk by the smallest ratio
-       d_ij/σ_ij (and distance to a face / r_i): the largest overlap, a few
-       p*, becomes a contact and every other pair a gap ≥ 0, decided on the
-       exact rule d² ≥ (r_i + r_j)² of the API. The result is a hard-sphere
-       packing a few 10⁻⁴ below φ_J in φ (about 4.5·p* measured), its force
-       network within ``contact_tolerance`` of touching.
+       2003, PRE 68, 011306), so the search is a secant on p(φ) from the
+       jammed side, p* = 3·10⁻⁴, bracketed by bisection with the unjammed
+       states (O'Hern's protocol). Each trial aims at max(p*/2, p/4) from
+       the least compressed jammed state (pressure p) and starts from it, so
+       all of them stay in one basin: a decompression by factors of at most
+       4 in pressure keeps most contacts closed, and each minimisation short
+       (one jump to p*/2 opens nearly every contact and FIRE must rebuild the
+       network from a few overlaps, several times slower). It stops at the
+       first jammed state with p ≤ p*.
+    4. **Exact hard spheres.** The radii of that state are shrunk by 2p
+       (relative; about its distance to φ_J) and FIRE drains the overlaps
+       left until the largest is below p·σ̄/10 (at most 5000 steps); the
+       drained state, or the jammed one if it is denser once exact, is then
+       shrunk by the smallest ratio d_ij/σ_ij (and distance to a face / r_i):
+       the largest overlap becomes a contact and every other pair a gap ≥ 0,
+       decided on the exact rule d² ≥ (r_i + r_j)² of the API. The result
+       is a hard-sphere packing about 2·10⁻⁴ below the φ of the jammed soft
+       state (a uniform shrink of the jammed state by its largest overlap,
+       about 7·p, would lose 10⁻³ more), its former contacts within
+       ``contact_tolerance`` (1.5 times the largest relative overlap of the
+       jammed state) of touching.
 
 With ``target_density`` the compression stops at that fraction: FIRE removes
 every overlap there (unjammed: the radii are then set to give φ exactly), or,
@@ -71,11 +81,11 @@ DEFAULT_RATE = 3e-2
 QUENCH_START = 0.64
 THERMAL_START = 0.5
 #: Mean relative overlap at which the jamming search stops (step 3).
-TARGET_OVERLAP = 3e-5
+TARGET_OVERLAP = 3e-4
 #: Energy per sphere (units of σ̄²) below which a state is unjammed.
 ENERGY_ZERO = 1e-20
 #: rms force / mean contact force below which a jammed state is balanced.
-FORCE_TOLERANCE = 1e-3
+FORCE_TOLERANCE = 1e-2
 #: Compressibility factor at which the thermal compression stops.
 PRESSURE_STOP = 100.0
 #: Collision overlap of the thermal run as a fraction of the mean diameter: T = (THERMAL_OVERLAP·σ̄)².
@@ -86,6 +96,10 @@ _FIRE_DT = 0.1
 _FIRE_DT_MAX = 0.5
 _FIRE_STEPS = 200_000  # per minimisation
 _SEARCH_LIMIT = 80
+_SETTLE_SHRINK = 2.0  # step 4: relative radius shrink, in units of the mean relative overlap p
+_SETTLE_LEFT = 0.1    # step 4: FIRE drains until the largest overlap is below this times p·σ̄
+_SETTLE_STEPS = 5000
+_DECOMPRESSION = 4.0  # each trial of the search aims at no less than 1/4 of the pressure it starts from
 _SAMPLE_EVERY = 200
 
 
@@ -118,10 +132,10 @@ class JammingResult:
         (≥ 1), from the kernel.
     contact_tolerance : float
         Relative gap within which the force network of the soft state lies
-        after the overlap removal: 1.5·(largest relative overlap removed), at
-        least 1e-9. Give it to :func:`analysis.jamming_certificate.certify`.
+        after the overlap removal: 1.5·(largest relative overlap of the
+        jammed soft state, or removed by the final shrink), at least 1e-9. Give it to :func:`analysis.jamming_certificate.certify`.
     steps : dict
-        MD and FIRE steps.
+        MD and FIRE steps, and the neighbour list builds of FIRE.
     wall_time : float
         Seconds.
     rate : float or None
@@ -176,10 +190,12 @@ class _SoftSpheres:
         self.nbr = np.zeros((n, 16), np.int32)
         self.cnt = np.zeros(n, np.int32)
         self.x_ref = np.zeros((n, 3))
-        self.sums = np.zeros(4)
+        self.sums = np.zeros(8)
         self.md_steps = 0
         self.fire_steps = 0
+        self.list_builds = 0
         self.overlap_floor = 0.0
+        self.largest_stop = 0.0
 
     @property
     def volume(self) -> float:
@@ -208,9 +224,10 @@ class _SoftSpheres:
         while True:
             status, steps = kernel.fire_minimise(self.x, self.r, self.box, self.ncell, self.skin, self.nbr, self.cnt,
                                                  self.x_ref, max_steps - total, ENERGY_ZERO * 4.0,
-                                                 self.overlap_floor, FORCE_TOLERANCE,
+                                                 self.overlap_floor, self.largest_stop, FORCE_TOLERANCE,
                                                  _FIRE_DT, _FIRE_DT_MAX, self.sums)
             total += steps
+            self.list_builds += int(self.sums[6])
             if status != kernel.LIST_OVERFLOW:
                 self.fire_steps += total
                 return status, total
@@ -344,8 +361,8 @@ def jam(radii, *, periodic=(True, True, True), rate=DEFAULT_RATE, target_density
     runs = []
     thermal = np.zeros((0, 3))
 
-    def minimise():
-        status, steps = system.minimise()
+    def minimise(max_steps=_FIRE_STEPS):
+        status, steps = system.minimise(max_steps)
         jammed = status == kernel.BALANCED or (status == kernel.STEP_LIMIT and system.sums[0] > 0)
         runs.append((system.density, float(jammed), system.mean_overlap() if jammed else 0.0,
                      system.energy_per_sphere(), steps, status))
@@ -365,8 +382,9 @@ def jam(radii, *, periodic=(True, True, True), rate=DEFAULT_RATE, target_density
     if not jammed:
         jammed = _compress_until_jammed(system, minimise)
     p, how = _search(system, minimise)
+    opened = _settle(system, p, minimise)
     return _finish(system, order, radii, per, began, runs, thermal, rate, seed, target,
-                   reached=None if target is None else False, pressure=p, how=how)
+                   reached=None if target is None else False, pressure=p, how=how, opened=opened)
 
 
 def _compress_until_jammed(system, minimise):
@@ -396,7 +414,7 @@ def _search(system, minimise):
             slope = (p_b - p_a) / (s_b - s_a)
         else:
             slope = 1.0 / s_a  # p ≈ (s − s_J)/s_J for a uniform dilation of one contact network
-        trial = s_a - (p_a - 0.5 * TARGET_OVERLAP) / slope
+        trial = s_a - (p_a - max(0.5 * TARGET_OVERLAP, p_a / _DECOMPRESSION)) / slope
         if lower is not None and trial <= lower:
             trial = 0.5 * (lower + s_a)
         if lower is not None and (s_a - lower) <= 1e-13 * s_a:
@@ -416,11 +434,32 @@ def _search(system, minimise):
     return p_a, how
 
 
+def _settle(system, p, minimise):
+    """Step 4: shrink the jammed state by 2p and drain its overlaps; keep it if denser once exact.
+
+    Returns the largest relative overlap of the jammed state when the
+    drained one is kept (its former contacts lie within that gap), else 0.
+    """
+    x_jammed, s_jammed = system.x.copy(), system.scale
+    ratio = min(system.gap_ratio(), 1.0)
+    dense_jammed = s_jammed * ratio
+    shrink = _SETTLE_SHRINK * p
+    system.set_scale(s_jammed * (1.0 - shrink))
+    system.largest_stop = _SETTLE_LEFT * p * 2.0 * float(system.r.mean())
+    minimise(_SETTLE_STEPS)
+    system.largest_stop = 0.0
+    if system.scale * min(system.gap_ratio(), 1.0) > dense_jammed:
+        return 1.0 / ratio - 1.0
+    system.x[:] = x_jammed
+    system.set_scale(s_jammed)
+    return 0.0
+
+
 def _finish(system, order, radii, per, began, runs, thermal, rate, seed, target, reached, pressure=0.0, how=None,
-            exact_target=False):
+            exact_target=False, opened=0.0):
     """Exact hard spheres (step 4), output units, result."""
     ratio = system.gap_ratio()
-    tolerance = max(1e-9, 1.5 * (1.0 / min(ratio, 1.0) - 1.0))
+    tolerance = max(1e-9, 1.5 * max(opened, 1.0 / min(ratio, 1.0) - 1.0))
     if exact_target and ratio * (target / system.density) ** (-1.0 / 3.0) >= 1.0:
         system.set_scale(system.scale * (target / system.density) ** (1.0 / 3.0))
     elif ratio < 1.0:
@@ -451,5 +490,5 @@ def _finish(system, order, radii, per, began, runs, thermal, rate, seed, target,
         target_density=target, target_reached=reached, pressure=float(pressure),
         history={"thermal": thermal, "minimisations": np.array(runs, dtype=np.float64).reshape(-1, 6)},
         min_gap_ratio=float(ratio), contact_tolerance=float(tolerance),
-        steps={"md": int(system.md_steps), "fire": int(system.fire_steps)},
+        steps={"md": int(system.md_steps), "fire": int(system.fire_steps), "list_builds": int(system.list_builds)},
         wall_time=time.perf_counter() - began, rate=rate, seed=seed)
