@@ -52,15 +52,21 @@ import math
 import time
 from numbers import Integral
 
+import numba
 import numpy as np
 
 from . import _eventchain_kernel as chains
 from . import _mc_kernel as kernel
+from . import _mc_parallel_kernel as parallel
 from .errors import InputError
 from .model import Packing
 
 EVENT_CHAIN = "event-chain"
 _MOVES = {"paper": kernel.PAPER, "metropolis": kernel.METROPOLIS, EVENT_CHAIN: None}
+#: Move schedules: one sphere after another over the whole box, or the domain-decomposed sweep of
+#: :mod:`packing._mc_parallel_kernel` (metropolis only), parallel and the same for any thread count.
+SEQUENTIAL, CHECKERBOARD = "sequential", "checkerboard"
+SCHEDULES = (SEQUENTIAL, CHECKERBOARD)
 #: Default mean event-chain length ℓ/R_mean. At p = 0.50 (N = 2048) the CPU time for the
 #: self-intermediate scattering function to decay and for the mean-square displacement to reach
 #: (2R)² is flat within the noise for ℓ = 1–30 R and worse at 100 R (benchmarks/event_chain.py,
@@ -142,6 +148,20 @@ class MonteCarlo(TrialCounts):
         stays within skin/2 of where the list was made. Affects speed only,
         never the trajectory. Default: :func:`default_skin`. Event chains
         need skin ≥ R_mean/1000 (a flight goes on by skin/2 per re-listing).
+    schedule : {"sequential", "checkerboard"}
+        Order of the trial moves. ``sequential`` (default): each trial picks
+        a sphere of the whole packing (Notes). ``checkerboard`` (metropolis
+        only): sweeps decomposed into domains of eight colours, the domains
+        of a colour run in parallel, a trial leaving its domain is rejected,
+        random numbers per (seed, sweep, domain) so that the result does not
+        depend on ``threads`` (:mod:`packing._mc_parallel_kernel`); it runs
+        whole sweeps only. The two schedules give different trajectories of
+        the same equilibrium.
+    threads : int, optional
+        Threads of the checkerboard schedule (numba), ≥ 1; default all of
+        numba's (``numba.config.NUMBA_NUM_THREADS``, the cores), at most
+        those. Speed only, never the result; the sequential schedule runs
+        on one thread.
 
     Notes
     -----
@@ -179,7 +199,8 @@ class MonteCarlo(TrialCounts):
     """
 
     def __init__(self, packing: Packing, *, move="paper", step=None, repeats=10, seed=0,
-                 target_acceptance=0.4, tune_sweeps=0, skin=None, chain_length=None):
+                 target_acceptance=0.4, tune_sweeps=0, skin=None, chain_length=None,
+                 schedule=SEQUENTIAL, threads=None):
         if not isinstance(packing, Packing):
             raise InputError(f"MonteCarlo needs a Packing, got {type(packing).__name__}")
         if move not in _MOVES:
@@ -212,6 +233,10 @@ class MonteCarlo(TrialCounts):
         if not 0.0 < target_acceptance < 1.0:
             raise InputError(f"target_acceptance must be in (0, 1), got {target_acceptance:g}")
         seed = _count("seed", seed, minimum=0)
+        if schedule not in SCHEDULES:
+            raise InputError(f"unknown schedule {schedule!r}: choose one of {', '.join(SCHEDULES)}")
+        if schedule == CHECKERBOARD and move != "metropolis":
+            raise InputError(f"schedule '{CHECKERBOARD}' applies to move='metropolis' only, not {move!r}")
         if skin is None:
             skin = default_skin(move, step, r_mean, n / packing.volume)
         skin = float(skin)
@@ -288,6 +313,12 @@ class MonteCarlo(TrialCounts):
         else:
             kernel.fill_ring(self._rng, self._ring, n)
             self._counters = np.zeros(4, np.int64)  # trials, accepted, slow-path trials, re-listings
+        self._schedule = schedule
+        self._grid = _domain_grid(lo, hi, periodic, r_max, skin, margin, box)
+        self._sweeps = 0  # checkerboard sweeps done (the sweep index of the random streams)
+        self._outside = np.zeros(1, np.int64)  # checkerboard trials rejected for leaving their domain
+        self._threads = 1
+        self.threads = threads
         self._wall_time = 0.0
 
     # ------------------------------------------------------------------ running
@@ -308,9 +339,14 @@ class MonteCarlo(TrialCounts):
         self.run_moves(round(sweeps * self._n), progress)
 
     def run_moves(self, trial_moves: int, progress=None) -> None:
-        """Advance by exactly ``trial_moves`` trial moves (see :meth:`run`)."""
+        """Advance by exactly ``trial_moves`` trial moves (see :meth:`run`); a multiple of N for the checkerboard."""
         remaining = _count("trial_moves", trial_moves, minimum=0)
         per_call = _CHUNK if self._move != EVENT_CHAIN else max(1, int(_CHAIN_CHUNK / self._chain_length))
+        if self._schedule == CHECKERBOARD:
+            if remaining % self._n:
+                raise InputError(f"the checkerboard schedule runs whole sweeps: {remaining} trial moves are not "
+                                 f"a multiple of N = {self._n}")
+            per_call = max(1, _CHUNK // self._n) * self._n
         while remaining > 0:
             chunk = min(remaining, per_call)
             tuning = self._tuned < self._tune_sweeps
@@ -326,7 +362,21 @@ class MonteCarlo(TrialCounts):
 
     def _advance(self, n_moves):
         start = time.perf_counter()
-        if self._move == EVENT_CHAIN:
+        if self._schedule == CHECKERBOARD:
+            count = n_moves // self._n
+            pool = numba.config.NUMBA_NUM_THREADS
+            threads = min(self._threads, pool)
+            before = numba.get_num_threads()
+            numba.set_num_threads(threads)
+            try:
+                nbr, cells = parallel.sweeps(
+                    self._S, self._nbr, self._cells, self._ccount, self._cell_of, self._box, self._ncell,
+                    self._grid, self._seed, self._sweeps, count, self._step, self._skin, self._margin,
+                    self._counters, self._outside, threads, pool)
+            finally:
+                numba.set_num_threads(before)
+            self._sweeps += count
+        elif self._move == EVENT_CHAIN:
             nbr, cells = chains.advance(
                 self._S, self._nbr, self._cells, self._ccount, self._cell_of, self._box, self._ncell, self._rng,
                 n_moves, self._step, self._codes, self._skin, self._margin, self._tie, self._max_events,
@@ -409,6 +459,21 @@ class MonteCarlo(TrialCounts):
         """True while the Metropolis step is still being tuned."""
         return self._tuned < self._tune_sweeps
 
+    @property
+    def schedule(self) -> str:
+        """Move schedule, ``sequential`` or ``checkerboard``."""
+        return self._schedule
+
+    @property
+    def threads(self) -> int:
+        """Threads of the checkerboard schedule (speed only; settable, at most numba's)."""
+        return self._threads
+
+    @threads.setter
+    def threads(self, value) -> None:
+        pool = numba.config.NUMBA_NUM_THREADS
+        self._threads = pool if value is None else min(_count("threads", value, minimum=1), pool)
+
     def stats(self) -> dict:
         """Counters and speed: trial_moves, accepted, acceptance, step, sweeps_done,
         wall_time_s (time spent in the kernel), trial_moves_per_s, move, seed, and
@@ -439,7 +504,12 @@ class MonteCarlo(TrialCounts):
             "repeats": self._repeats,
             "skin": self._skin,
             "relists": int(self._counters[kernel.RELISTS]),
+            "schedule": self._schedule,
         }
+        if self._schedule == CHECKERBOARD:
+            out.update({"threads": self._threads, "domains": [int(c) for c in self._grid[parallel.COUNT]],
+                        "domain_width": [float(w) for w in self._grid[parallel.WIDTH]],
+                        "outside_domain": int(self._outside[0])})
         if self._move == EVENT_CHAIN:
             c = self._counters
             out.update({
@@ -570,6 +640,14 @@ class MonteCarlo(TrialCounts):
         else:
             need(np.all((ring >= 0) & (ring < n)), "look-ahead picks")
         need(self._counters.dtype == np.int64 and np.all(self._counters >= 0), "counters")
+        need(self._schedule == SEQUENTIAL or (self._schedule == CHECKERBOARD and self._move == "metropolis"),
+             "schedule")
+        need(np.array_equal(self._grid, _domain_grid(self._lo, self._hi, self._periodic, float(self._radii.max()),
+                                                     self._skin, self._margin, self._box)), "domains")
+        need(isinstance(self._sweeps, int) and 0 <= self._sweeps <= self.trial_moves // n
+             and isinstance(self._threads, int) and self._threads >= 1 and self._outside.shape == (1,)
+             and self._outside.dtype == np.int64 and 0 <= self._outside[0] <= self.trial_moves,
+             "sweeps, threads and domain counts")
 
     def __repr__(self):
         return (f"MonteCarlo(n={self._n}, move={self._move!r}, step={self._step:.6g}, "
@@ -598,6 +676,14 @@ def default_skin(move, step, r_mean, number_density):
         return r_mean
     twelve = (12.0 / (4.0 / 3.0 * math.pi * number_density)) ** (1.0 / 3.0) - 2.0 * r_mean
     return min(max(twelve, 2.7 * math.sqrt(step * r_mean)), 3.0 * r_mean)
+
+
+def _domain_grid(lo, hi, periodic, r_max, skin, margin, box):
+    """Checkerboard domains (:func:`packing._mc_parallel_kernel.domain_grid`) at least
+    max(4·r_max + 3·skin, 2·h + skin/2) wide, h the largest Verlet cell side (plus margins)."""
+    cell = float(np.max(1.0 / box[7]))
+    width = max(4.0 * r_max + 3.0 * skin, 2.0 * cell + 0.5 * skin) + 4.0 * margin
+    return parallel.domain_grid(lo, hi, periodic, width * (1.0 + 1e-9))
 
 
 def _max_events(chain_length):

@@ -148,3 +148,39 @@ def test_rollback_keeps_the_snapshot_whole_until_the_end(tmp_path, monkeypatch):
     with output_transaction([out]):
         pass
     assert _tree(out) == {f"{n}.txt": f"old {n}".encode() for n in "abc"}
+
+
+def test_a_failed_study_rolls_back_all_but_its_finished_work(tmp_path):
+    out = tmp_path / "study"
+    _write(out / "summary.md", "old summary")
+    _write(out / "runs" / "a.json", "old run a")
+    before = _tree(out)
+    with pytest.raises(KeyboardInterrupt):
+        with output_transaction(caches=[(out, ("runs", "references", "study.json"))]):
+            _write(out / "summary.md", "new summary")
+            _write(out / "convergence.csv", "partial table")
+            _write(out / "study.json", "settings")
+            _write(out / "runs" / "b.json", "finished run b")
+            _write(out / "runs" / f"c.{ck.FILENAME}", "run c under way")
+            _write(out / "references" / "r.json", "reference fluid")
+            raise KeyboardInterrupt
+    after = _tree(out)
+    assert {k: after.pop(k) for k in ("study.json", "runs/b.json", f"runs/c.{ck.FILENAME}", "references/r.json")} \
+        == {"study.json": b"settings", "runs/b.json": b"finished run b", f"runs/c.{ck.FILENAME}": b"run c under way",
+            "references/r.json": b"reference fluid"}
+    assert after == before  # the summary restored, the partial table gone
+
+
+def test_an_interrupted_study_names_how_to_resume(tmp_path, monkeypatch, capsys):
+    import morphopack.workflows.cli.study as study_cli
+
+    def interrupted(settings, out, **_):
+        _write(out / "study.json", "{}")
+        _write(out / "summary.md", "partial")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(study_cli, "run_convergence_study", interrupted)
+    assert main(["study", "convergence", "--densities", "0.3", "-o", str(tmp_path / "s")]) == 130
+    err = capsys.readouterr().err
+    assert "--resume" in err and len(err.strip().splitlines()) == 1
+    assert sorted(p.name for p in (tmp_path / "s").iterdir()) == ["study.json"]

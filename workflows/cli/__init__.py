@@ -84,12 +84,13 @@ def main(argv=None) -> int:
         with terminate_as_interrupt(), warnings.catch_warnings():
             warnings.showwarning = _one_line_warning
             folders, files, caches, inputs = command_outputs(args)
-            check_distinct([("-o", f) for f in folders + caches] + [(o, p) for o, p, _ in files], inputs)
+            check_distinct([("-o", f) for f in folders + [c for c, _ in caches]] + [(o, p) for o, p, _ in files],
+                           inputs)
             with output_transaction(folders, [(p, kind) for _, p, kind in files], caches=caches,
                                     command=" ".join(["morphopack", *(sys.argv[1:] if argv is None else argv)])):
                 return int(args.handler(args) or 0)
     except BaseException as error:  # noqa: BLE001 - every ending gets one line and a defined status
-        return _report(error, args, folders + caches)
+        return _report(error, args, folders + [c for c, _ in caches])
 
 
 #: errno values of a write that fails for a reason outside the program: a user error, not a bug.
@@ -132,14 +133,17 @@ def _one_line(error) -> str:
 
 def _interrupted(args, folders) -> str:
     """What an interrupt left: the outputs as they were, and how to continue from a checkpoint."""
-    kept = [f for f in folders if any(is_checkpoint_name(p.name) for p in _files(Path(f)))]
+    kept = [f for f in folders if any(is_checkpoint_name(p.name) for p in _files(Path(f)))
+            or args.command == "study" and (Path(f) / study.SETTINGS_FILE).is_file()]
     if not kept:
         return "outputs left as they were (nothing to continue from)"
     if args.command == "run":
         return f"outputs left as they were; continue with `morphopack run {args.scene}`"
+    if args.command == "study":
+        return (f"outputs left as they were but for the finished runs; continue with `morphopack study {args.study} "
+                f"--resume {kept[0]}`")
     if getattr(args, "resume", False) is not False:
-        study = f"study {args.study} " if args.command == "study" else ""
-        return f"outputs left as they were; continue with `morphopack {args.command} {study}--resume {kept[0]}`"
+        return f"outputs left as they were; continue with `morphopack {args.command} --resume {kept[0]}`"
     return "outputs left as they were"
 
 
@@ -151,9 +155,10 @@ def command_outputs(args):
     """(folders, files, caches, inputs) of a parsed command line.
 
     ``folders``: output folders (locked, rolled back on failure); ``files``:
-    (option, path, kind) output files; ``caches``: folders that are locked
-    but keep what a failed run wrote (a study's finished runs are reused);
-    ``inputs``: (name, path) that no output may overwrite.
+    (option, path, kind) output files; ``caches``: (folder, names) of a
+    study, locked and rolled back but for its entries ``names``, the
+    finished work the next call reuses; ``inputs``: (name, path) that no
+    output may overwrite.
     """
     command = args.command
     folder = getattr(args, "resume", None) or getattr(args, "output", None)
@@ -165,7 +170,7 @@ def command_outputs(args):
                    ("--reference", "reference"))]
         return ([folder] if folder is not None else []), [], [], inputs
     if command == "study":
-        return [], [], ([folder] if folder is not None else []), []
+        return [], [], ([(folder, study.KEPT_ON_FAILURE[args.study])] if folder is not None else []), []
     if command == "voxelize":
         return [], [("-o", args.output, ANY), ("--labels", args.labels, FILE)] if args.labels else \
             [("-o", args.output, ANY)], [], [("PACKING", args.packing)]

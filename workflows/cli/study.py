@@ -9,14 +9,16 @@ from morphopack.packing.errors import InputError
 from morphopack.workflows.cli.arguments import add_checkpoint_arguments, checkpoint_interval
 from morphopack.workflows.cli.arguments import settings_from_args as settings_from
 from morphopack.workflows.studies import verdict as definition
-from morphopack.workflows.studies.convergence import (CONVERGENCE_DESCRIPTION, SETTINGS_FILE, ConvergenceStudySettings,
-                                                      read_json, run_convergence_study)
+from morphopack.workflows.studies.convergence import (CONVERGENCE_DESCRIPTION, REUSABLE, SETTINGS_FILE,
+                                                      ConvergenceStudySettings, read_json, run_convergence_study)
 from morphopack.workflows.studies.pressure import PressureSettings, pressure_study
 from morphopack.workflows.studies.tables import parse_densities
 
 HELP = ("Studies: convergence of FCC -> Monte Carlo to the disordered state (paper's Fig. 3); pressure vs "
         "Carnahan-Starling.")
 CONVERGENCE = ConvergenceStudySettings(densities=[0.5])
+#: Entries of each study's output folder kept when it fails (the rest is rolled back): its finished work.
+KEPT_ON_FAILURE = {"convergence": REUSABLE, "pressure": ()}
 PRESSURE = PressureSettings()
 
 

@@ -13,8 +13,10 @@ so an old file's data stays reachable through its link in the snapshot.
 * Failure (an error, Ctrl-C, SIGTERM): the folder is rolled back to the
   snapshot — new files removed, replaced files restored — so the output is
   the old set of files, and a folder the command created is removed. Kept
-  are checkpoints (so ``--resume DIR`` continues an interrupted run) and the
-  files the error message names (an engine's log, a packing kept for
+  are checkpoints (so ``--resume DIR`` continues an interrupted run), the
+  finished work a resumable command reuses (a study's finished runs, its
+  reference fluids and settings: the study continues where it stopped) and
+  the files the error message names (an engine's log, a packing kept for
   inspection).
 * SIGKILL: nothing runs; the next command into the folder finds the dead
   run's snapshot and rolls back first. A snapshot stays whole until it is
@@ -43,6 +45,9 @@ from morphopack.workflows.runtime.outputs import FOLDER, check_output
 
 PREFIX, DISCARDED = ".previous-", ".discarded-"
 #: Entries of a folder that a snapshot may hold before the command is refused (``-o $HOME``, ``-o /``).
+#: A snapshot hard-links every file, and a rollback links them back: 0.3 ms a file measured on a loaded
+#: 2-core ext4 machine, some 6 s each at the limit. The largest folders the commands write hold one file
+#: per image slice (a 4096³ TIFF stack: 4096 files) or per study run (hundreds): far below it.
 MAX_ENTRIES = 20_000
 
 
@@ -59,8 +64,9 @@ def _count(folder: Path) -> None:
                 continue
             seen += 1
             if seen > MAX_ENTRIES:
-                raise InputError(f"{folder}: holds more than {MAX_ENTRIES} files, too many to keep safe while a "
-                                 f"command writes there; write into a folder of its own")
+                raise InputError(f"{folder}: holds more than {MAX_ENTRIES} files (the limit of an output folder: "
+                                 f"each is linked into a snapshot so that a failed command can put it back); "
+                                 f"write into a folder of its own")
             if entry.is_dir(follow_symlinks=False) and entry.stat(follow_symlinks=False).st_dev == device:
                 todo.append(Path(entry.path))
 
@@ -205,25 +211,24 @@ def output_transaction(folders=(), files=(), caches=(), command=None):
     files : sequence of (Path, kind)
         Output files (``kind`` "file", or "file or folder" for a folder of slices), snapshotted with
         their ``.json`` sidecar.
-    caches : sequence of Path
-        Output folders that are created and locked but not rolled back: what a failed run wrote
-        there is reused by the next one (a study's finished runs).
+    caches : sequence of (Path, names)
+        Output folders of a resumable command (a study): created, locked, snapshotted and rolled
+        back like ``folders``, except their entries ``names`` (top-level names: a study's finished
+        runs, its cached references, its settings file), which a failed or interrupted run keeps
+        for the next one to reuse, as it keeps checkpoints.
     command : str, optional
         The command line recorded in the locks.
     """
-    targets = [_Target(f, FOLDER) for f in folders] + [_Target(p, kind) for p, kind in files]
+    reusable = {Path(folder).absolute(): set(names) for folder, names in caches}
+    targets = [_Target(f, FOLDER) for f in list(folders) + [c for c, _ in caches]] + \
+        [_Target(p, kind) for p, kind in files]
     for target in targets:
         check_output(target.path, target.kind)
         if target.kind == FOLDER and target.path.is_dir():
             _count(target.path)
-    for folder in caches:
-        check_output(folder, FOLDER)
     created = []
     with contextlib.ExitStack() as stack:
         try:
-            for folder in map(Path, caches):
-                created += _mkdirs(folder)
-                stack.enter_context(lock.hold(folder, command))
             for target in targets:
                 if target.kind == FOLDER:
                     created += _mkdirs(target.folder)
@@ -234,7 +239,14 @@ def output_transaction(folders=(), files=(), caches=(), command=None):
                 yield
         except BaseException as error:
             message = str(error)
-            keep = lambda path: str(path) in message or os.path.abspath(path) in message  # noqa: E731
+
+            def keep(path):
+                """A file the error names, or a cache's reusable entry (or inside one)."""
+                if str(path) in message or os.path.abspath(path) in message:
+                    return True
+                path = Path(path).absolute()
+                return any(folder in path.parents and path.relative_to(folder).parts[0] in names
+                           for folder, names in reusable.items())
             for target in reversed(targets):
                 if target.backup.is_dir():
                     target.rollback(keep)

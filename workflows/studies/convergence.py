@@ -48,6 +48,9 @@ CONVERGENCE_DESCRIPTION = (
     "call with the same settings: --move paper then --move metropolis into one folder gives the comparison).")
 #: The settings of a study, in its output folder (read by --resume DIR).
 SETTINGS_FILE = "study.json"
+#: What a failed or interrupted study keeps for the next call to reuse (its output folder is rolled back
+#: otherwise): the finished runs' records, the reference fluids and the settings.
+REUSABLE = ("runs", "references", SETTINGS_FILE)
 #: Seeds of the reference fluids: RSA + growth, then their Monte Carlo.
 REFERENCE_GROWTH_SEED = 100_000
 REFERENCE_MC_SEED = 200_000
