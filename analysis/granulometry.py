@@ -85,13 +85,23 @@ def measure_grains(segmentation: Segmentation, image: VoxelImage) -> Grains:
     n = segmentation.n
     counts, centroids = label_moments(labels, n, segmentation.periodic)
     border = border_labels(labels, n, segmentation.periodic)
-    voxels = counts[1:]
+    return grains_from_moments(counts[1:], centroids[1:], border[1:], image, segmentation.periodic,
+                               segmentation.mask_voxels)
+
+
+def grains_from_moments(voxels, centroids, border, image: VoxelImage, periodic, mask_voxels) -> Grains:
+    """:class:`Grains` from per-grain voxel counts, centroids (array indices, z y x) and border flags.
+
+    ``image`` supplies the geometry (voxel size, origin, box; the volume
+    fraction is relative to its voxel count).
+    """
+    voxels = np.asarray(voxels, dtype=np.int64)
     volume = voxels * float(np.prod(image.voxel_size))
     radius = (3.0 * volume / (4.0 * np.pi)) ** (1.0 / 3.0)
-    periodic = np.asarray(segmentation.periodic, dtype=bool)
-    centre = wrap_into_box(image.voxel_centres(centroids[1:]), image.lo, image.hi, periodic)
-    return Grains(voxels, volume, radius, centre, border[1:], image.lo, image.hi, periodic, int(labels.size),
-                  int(segmentation.mask_voxels))
+    periodic = np.broadcast_to(np.asarray(periodic, dtype=bool), (3,)).copy()
+    centre = wrap_into_box(image.voxel_centres(np.reshape(centroids, (-1, 3))), image.lo, image.hi, periodic)
+    return Grains(voxels, volume, radius, centre, np.asarray(border, dtype=bool), image.lo, image.hi, periodic,
+                  int(image.data.size), int(mask_voxels))
 
 
 def grains_to_packing(grains: Grains, include_border=True) -> Packing:

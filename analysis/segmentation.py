@@ -755,6 +755,42 @@ def separate_watershed(mask, min_distance, min_peak, periodic=False, halo=None):
 
 
 # ------------------------------------------------------------------- pipeline
+def separation_parameters(separate, r_hat, *, erosion=None, min_core=None, min_distance=None, min_peak=None) -> dict:
+    """The parameters of a separation method, defaults resolved from the radius estimate ``r_hat`` (voxels).
+
+    ``erode``: ``erosion_radius_voxels`` e (default max(1, round(0.45·r̂))),
+    ``reach_voxels`` e + 1, ``min_core_voxels`` (default the volume of a ball
+    of radius (r̂ − e)/3, at least 1); ``watershed``: ``min_distance_voxels``
+    m (default max(1, round(r̂/2))), ``min_peak_voxels`` h (default
+    max(1, r̂/3)); ``none``: no parameter. Raises InputError for a value out
+    of range.
+    """
+    if separate == "erode":
+        e = int(erosion) if erosion is not None else max(1, int(round(0.45 * r_hat)))
+        if e < 0:
+            raise InputError(f"erosion radius must be >= 0 voxels, got {e}")
+        core = int(min_core) if min_core is not None else max(
+            1, int(round(4.0 / 3.0 * math.pi * max((r_hat - e) / 3.0, 0.0) ** 3)))
+        return {"erosion_radius_voxels": e, "reach_voxels": e + 1, "min_core_voxels": core}
+    if separate == "watershed":
+        m = int(min_distance) if min_distance is not None else max(1, int(round(r_hat / 2)))
+        h = float(min_peak) if min_peak is not None else max(1.0, r_hat / 3)
+        if m < 1 or not h > 0:
+            raise InputError(f"watershed needs min_distance >= 1 and min_peak > 0, got {m} and {h:g}")
+        return {"min_distance_voxels": m, "min_peak_voxels": h}
+    return {}
+
+
+def separate_mask(mask, method, parameters, periodic=False):
+    """Labels (int32) and count of the grains of ``mask`` separated by ``method`` (none, erode, watershed)
+    with the ``parameters`` of :func:`separation_parameters`."""
+    if method == "none":
+        return label_components(mask, periodic)
+    if method == "erode":
+        return separate_erode(mask, parameters["erosion_radius_voxels"], periodic, parameters["min_core_voxels"])
+    return separate_watershed(mask, parameters["min_distance_voxels"], parameters["min_peak_voxels"], periodic)
+
+
 def segment(image, threshold="otsu", *, dark=False, smooth=0.0, separate="erode", erosion=None,
             min_core=None, min_distance=None, min_peak=None, min_volume=1, periodic=False) -> Segmentation:
     """Threshold, label and (optionally) separate the inclusions of a 3D image.
@@ -804,29 +840,13 @@ def segment(image, threshold="otsu", *, dark=False, smooth=0.0, separate="erode"
     params = {"threshold": t, "threshold_method": "otsu" if isinstance(threshold, str) else "value",
               "dark": bool(dark), "smooth_sigma_voxels": float(smooth), "min_volume_voxels": min_volume,
               "connectivity": 6, "periodic": periodic3.tolist()}
+    r_hat = None
     if separate != "none":
         r_hat = estimate_radius(mask, periodic3)
         params["radius_estimate_voxels"] = r_hat
-    if separate == "none":
-        labels, n = label_components(mask, periodic3)
-    elif separate == "erode":
-        e = int(erosion) if erosion is not None else max(1, int(round(0.45 * r_hat)))
-        if e < 0:
-            raise InputError(f"erosion radius must be >= 0 voxels, got {e}")
-        core = int(min_core) if min_core is not None else max(
-            1, int(round(4.0 / 3.0 * math.pi * max((r_hat - e) / 3.0, 0.0) ** 3)))
-        params["erosion_radius_voxels"] = e
-        params["reach_voxels"] = e + 1
-        params["min_core_voxels"] = core
-        labels, n = separate_erode(mask, e, periodic3, core)
-    else:
-        m = int(min_distance) if min_distance is not None else max(1, int(round(r_hat / 2)))
-        h = float(min_peak) if min_peak is not None else max(1.0, r_hat / 3)
-        if m < 1 or not h > 0:
-            raise InputError(f"watershed needs min_distance >= 1 and min_peak > 0, got {m} and {h:g}")
-        params["min_distance_voxels"] = m
-        params["min_peak_voxels"] = h
-        labels, n = separate_watershed(mask, m, h, periodic3)
+    params.update(separation_parameters(separate, r_hat, erosion=erosion,
+                                        min_core=min_core, min_distance=min_distance, min_peak=min_peak))
+    labels, n = separate_mask(mask, separate, params, periodic3)
     del mask
     clock.append(time.perf_counter())
     n = remove_small(labels, n, min_volume, periodic3)

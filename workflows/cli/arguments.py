@@ -136,6 +136,16 @@ def add_segmentation_arguments(parser) -> None:
     group.add_argument("--detrend", action="store_true", default=SEGMENTATION.detrend,
                        help="remove the radial and axial grey-level trends inside the mask first (X-ray beam "
                        "hardening)")
+    group = parser.add_argument_group("out of core (Dask)")
+    group.add_argument("--chunks", type=int, default=SEGMENTATION.chunks, metavar="VOXELS",
+                       help="segment the memory-mapped image chunk by chunk on Dask, in cubic chunks of this edge "
+                       "(e.g. 128); the result equals the in-memory one; default: in memory")
+    group.add_argument("--halo", type=int, default=SEGMENTATION.halo, metavar="VOXELS",
+                       help="with --chunks: voxels of image around each chunk (default 5 estimated grain radii; grown "
+                       "for a chunk whose grains need more)")
+    group.add_argument("--scheduler", default=SEGMENTATION.scheduler, metavar="ADDRESS",
+                       help="with --chunks: address of a Dask distributed scheduler (tcp://HOST:8786); workers must "
+                       "see the image and output paths (default: Dask's local threaded scheduler)")
 
 
 def settings_from_args(cls, args, **overrides):

@@ -28,18 +28,19 @@ def add_arguments(parser) -> None:
     group.add_argument("--bins", default=DEFAULTS.bins,
                        help="radius bins of the size distribution: a count or a numpy rule (auto, fd, sturges)")
     group.add_argument("--labels", action="store_true", default=DEFAULTS.labels,
-                       help="also write the label image DIR/labels.tif (int32)")
+                       help="also write the label image DIR/labels.tif (int32; with --chunks DIR/labels.npy, "
+                       "memory-mapped, written chunk by chunk)")
 
 
 def checked(settings: Image2SpheresSettings) -> Image2SpheresSettings:
     """``settings``, once the memory guard has accepted the image (header only)."""
-    check_image(settings.image, settings.reading, "segmenting an image")
+    check_image(settings.image, settings.reading, "segmenting an image", settings.segmentation)
     return settings
 
 
 def run(args) -> int:
     """Command-line handler: print one summary line."""
-    metrics = image2spheres(checked(settings_from_args(Image2SpheresSettings, args)))
+    metrics = image2spheres(checked(settings_from_args(Image2SpheresSettings, args)), progress=True)
     r = metrics["equivalent_radius"]
     size = f", mean equivalent radius {r['mean']:.4g} (std {r['std']:.3g})" if r else ""
     print(f"{args.output}: {metrics['grains']} grains ({metrics['border_grains']} on the border), "

@@ -27,6 +27,7 @@ pipelines (``measure``, ``reconstruct``) take an image wherever they take a pack
 
 from __future__ import annotations
 
+import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -102,16 +103,16 @@ def granulometry_picture(grains, distribution, path, unit="length units"):
     plt.close(fig)
 
 
-def section_picture(image, labels, grains, path, k=None):
-    """PNG of slice k (default the middle z slice): grey levels, grain outlines, centres within r/2 of the slice."""
+def section_picture(image, section, grains, path):
+    """PNG of the middle z slice: grey levels, grain outlines (``section``: its labels), centres within r/2."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    k = image.data.shape[0] // 2 if k is None else k
+    k = image.data.shape[0] // 2
     grey = np.asarray(image.data[k], dtype=np.float64)
-    lab = np.asarray(labels[k])
+    lab = np.asarray(section)
     edge = np.zeros(lab.shape, dtype=bool)
     edge[1:, :] |= lab[1:, :] != lab[:-1, :]
     edge[:, 1:] |= lab[:, 1:] != lab[:, :-1]
@@ -148,19 +149,33 @@ def _bins(text):
         return text
 
 
-def image2spheres(settings: Image2SpheresSettings) -> dict:
-    """Read, segment, measure, write into ``settings.output``; return the metrics."""
+def image2spheres(settings: Image2SpheresSettings, progress=False) -> dict:
+    """Read, segment, measure, write into ``settings.output``; return the metrics.
+
+    With ``settings.segmentation.chunks`` the image is segmented out of core,
+    chunk by chunk on Dask (:mod:`morphopack.analysis.chunked_segmentation`;
+    ``progress``: a bar over the chunks), and the label image, if asked for,
+    is written chunk by chunk as ``labels.npy``.
+    """
     start = time.perf_counter()
     image = settings.reading.read(settings.image)
     read_time = time.perf_counter() - start
-    seg, field = settings.segmentation.segment_field(image)
+    out = Path(settings.output)
+    field = None
+    if settings.segmentation.chunks:
+        chunked = _segment_chunks(settings, out, progress)
+        grains, psi = chunked.grains(image), chunked.sphericity
+        method, parameters, middle = settings.segmentation.separate, chunked.parameters, chunked.middle
+    else:
+        seg, field = settings.segmentation.segment_field(image)
+        grains = measure_grains(seg, image)
+        if field is not None:
+            grains = field.apply(grains)
+        psi = sphericity(seg.labels, seg.n)
+        method, parameters, middle = seg.method, seg.parameters, seg.labels[image.data.shape[0] // 2]
     seg_time = time.perf_counter() - start - read_time
-    grains = measure_grains(seg, image)
-    if field is not None:
-        grains = field.apply(grains)
     if grains.n == 0:
         raise InputError(f"{settings.image}: no grain left after segmentation (check --threshold and --min-volume)")
-    out = Path(settings.output)
     out.mkdir(parents=True, exist_ok=True)
     packing = grains_to_packing(grains, include_border=not settings.drop_border)
     write_packing(packing, out / "packing.txt")
@@ -170,13 +185,13 @@ def image2spheres(settings: Image2SpheresSettings) -> dict:
         "image": {"shape_zyx": list(image.data.shape), "dtype": str(image.data.dtype),
                   "voxel_size": image.voxel_size.tolist(), "origin": image.origin.tolist(),
                   "calibrated": image.calibrated, "box_lo": image.lo.tolist(), "box_hi": image.hi.tolist()},
-        "segmentation": {"method": seg.method, **seg.parameters},
+        "segmentation": {"method": method, **parameters},
     }
     if field is not None:
         metrics["field_of_view"] = field.record
     metrics.update(summary(grains))
     metrics["packing_spheres"] = packing.n
-    psi = sphericity(seg.labels, seg.n)[~grains.border]
+    psi = psi[~grains.border]
     if psi.size:
         metrics["sphericity"] = {"median": float(np.median(psi)), "p10": float(np.quantile(psi, 0.1)),
                                  "p90": float(np.quantile(psi, 0.9)), "grains": int(psi.size)}
@@ -187,9 +202,26 @@ def image2spheres(settings: Image2SpheresSettings) -> dict:
         granulometry_picture(grains, distribution, out / "granulometry.png")
     else:
         metrics["note"] = "every grain touches the image border: no size distribution"
-    section_picture(image, seg.labels, grains, out / "section.png")
-    if settings.labels:
+    section_picture(image, middle, grains, out / "section.png")
+    if settings.labels and not settings.segmentation.chunks:
         write_image(image.with_data(seg.labels), out / "labels.tif")
     metrics["seconds"] = {"read": read_time, "segment": seg_time, "total": time.perf_counter() - start}
     write_metrics(out / "metrics.json", metrics)
     return metrics
+
+
+def _segment_chunks(settings, out, progress):
+    """The chunked segmentation; with ``settings.labels`` the int32 labels written to ``out/labels.npy``
+    (memory-mapped, chunk by chunk, renamed into place once complete) with a JSON sidecar of the geometry."""
+    if not settings.labels:
+        return settings.segmentation.segment_chunks(settings.image, settings.reading, progress=progress)
+    out.mkdir(parents=True, exist_ok=True)
+    with atomic_path(out / "labels.npy") as tmp:
+        chunked = settings.segmentation.segment_chunks(settings.image, settings.reading, tmp, progress)
+    image = settings.reading.read(settings.image)
+    geometry = {"voxel_size": image.voxel_size.tolist(), "origin": image.origin.tolist(),
+                "periodic": [False, False, False], "shape": list(image.data.shape), "dtype": "int32"}
+    with atomic_write(out / "labels.npy.json") as handle:
+        json.dump(geometry, handle, indent=1)
+        handle.write("\n")
+    return chunked

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from morphopack.analysis.chunked_segmentation import segment_chunked
 from morphopack.analysis.formats import read_packing
 from morphopack.analysis.granulometry import grains_to_packing, measure_grains
 from morphopack.analysis.images import is_image_path, read_image
@@ -20,6 +21,8 @@ from morphopack.analysis.grain_shapes import cut_labels
 from morphopack.analysis.masks import mask_for
 from morphopack.analysis.phases import remove_trends, select_phase
 from morphopack.analysis.segmentation import segment
+from morphopack.packing.errors import InputError
+from morphopack.workflows.runtime.cluster import connect
 
 
 @dataclass(frozen=True)
@@ -52,9 +55,13 @@ class ImageOptions:
 
     def read(self, path):
         """The image at ``path``, as a :class:`~morphopack.analysis.images.VoxelImage`."""
-        return read_image(path, self.image_format, voxel_size=self.voxel_size,
-                          shape=None if self.raw_shape is None else tuple(self.raw_shape), dtype=self.raw_dtype,
-                          byte_order=self.byte_order, offset=self.raw_offset)
+        return read_image(path, **self.read_options())
+
+    def read_options(self) -> dict:
+        """The keyword arguments of :func:`~morphopack.analysis.images.read_image` for these options."""
+        return {"format": self.image_format, "voxel_size": self.voxel_size,
+                "shape": None if self.raw_shape is None else tuple(self.raw_shape), "dtype": self.raw_dtype,
+                "byte_order": self.byte_order, "offset": self.raw_offset}
 
 
 @dataclass(frozen=True)
@@ -90,6 +97,13 @@ class SegmentationOptions:
         Impose the phase's volume fraction in the mask instead of Otsu's thresholds.
     detrend : bool
         Remove the radial and axial grey-level trends inside the mask first.
+    chunks : int, optional
+        Segment out of core in cubic chunks of this edge (voxels) on Dask
+        (:mod:`morphopack.analysis.chunked_segmentation`); default in memory.
+    halo : int, optional
+        Chunks: halo around each chunk (voxels; default 5 estimated grain radii, grown where a grain needs it).
+    scheduler : str, optional
+        Chunks: address of a Dask distributed scheduler (default Dask's local threaded scheduler).
     """
 
     threshold: float | str = "otsu"
@@ -107,6 +121,9 @@ class SegmentationOptions:
     phase: str | None = None
     phase_fraction: float | None = None
     detrend: bool = False
+    chunks: int | None = None
+    halo: int | None = None
+    scheduler: str | None = None
 
     def segment(self, image):
         """The :class:`~morphopack.analysis.segmentation.Segmentation` of ``image`` (inside its field of view)."""
@@ -144,6 +161,24 @@ class SegmentationOptions:
         cut = cut_labels(seg.labels, seg.n, mask)
         record["cut_grains"] = int(cut.sum())
         return seg, FieldOfView(mask, cut, record)
+
+    def segment_chunks(self, path, reading, labels_path=None, progress=False):
+        """The :class:`~morphopack.analysis.chunked_segmentation.ChunkedSegmentation` of the image at ``path``
+        (read with the :class:`ImageOptions` ``reading``), chunk by chunk on Dask: on the scheduler at
+        :attr:`scheduler` if given, else on Dask's local threaded scheduler."""
+        if self.mask is not None or self.phase is not None or self.detrend:
+            raise InputError("--chunks segments the whole image: --mask, --phase and --detrend need it in memory "
+                             "(drop --chunks)")
+        client = connect(self.scheduler) if self.scheduler else None
+        try:
+            return segment_chunked(path, self.chunks, read_options=reading.read_options(), threshold=self.threshold,
+                                   dark=self.dark, smooth=self.smooth, separate=self.separate, erosion=self.erosion,
+                                   min_core=self.min_core, min_distance=self.min_distance, min_peak=self.min_peak,
+                                   min_volume=self.min_volume, periodic=self.periodic, halo=self.halo, client=client,
+                                   labels_path=labels_path, progress=progress)
+        finally:
+            if client is not None:
+                client.close()
 
 
 @dataclass(frozen=True, eq=False)
@@ -189,6 +224,9 @@ class StructureInput:
         """
         if self.is_image(path):
             image = self.image.read(path)
+            if self.segmentation.chunks:
+                grains = self.segmentation.segment_chunks(path, self.image).grains(image)
+                return grains_to_packing(grains, include_border=True)
             seg, field = self.segmentation.segment_field(image)
             grains = measure_grains(seg, image)
             return grains_to_packing(grains if field is None else field.apply(grains), include_border=True)

@@ -39,6 +39,19 @@ def _initializer_plugin(function):
     return Initializer()
 
 
+def connect(scheduler):
+    """A :class:`distributed.Client` of the Dask scheduler at ``scheduler`` (``tcp://HOST:8786``).
+
+    Raises InputError when the scheduler does not answer within ``CONNECT_TIMEOUT`` seconds.
+    """
+    from distributed import Client
+
+    try:
+        return Client(scheduler, timeout=CONNECT_TIMEOUT)
+    except (OSError, ValueError) as error:
+        raise InputError(f"--scheduler {scheduler}: cannot reach the Dask scheduler ({error})") from None
+
+
 @contextmanager
 def executor(scheduler=None, jobs=2, initializer=None):
     """An executor for :func:`map`.
@@ -62,12 +75,7 @@ def executor(scheduler=None, jobs=2, initializer=None):
         with ProcessPoolExecutor(max_workers=jobs, initializer=initializer) as pool:
             yield pool
         return
-    from distributed import Client
-
-    try:
-        client = Client(scheduler, timeout=CONNECT_TIMEOUT)
-    except (OSError, ValueError) as error:
-        raise InputError(f"--scheduler {scheduler}: cannot reach the Dask scheduler ({error})") from None
+    client = connect(scheduler)
     try:
         if initializer is not None:
             client.register_plugin(_initializer_plugin(initializer), name="morphopack-initializer")

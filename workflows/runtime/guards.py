@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from morphopack.analysis.chunked_segmentation import chunked_bytes
 from morphopack.analysis.histograms import window_specs
 from morphopack.analysis.resources import check_memory, format_bytes, grid_voxels, image_bytes, lag_bytes
 from morphopack.analysis.twopoint import direction_vector
@@ -96,8 +97,13 @@ def image_header(path, reading=None):
     return None
 
 
-def check_image(path, reading, what="image") -> None:
-    """Refuse an image whose pipeline would not fit in memory (header only; ``reading``: its ImageOptions)."""
+def check_image(path, reading, what="image", segmentation=None) -> None:
+    """Refuse an image whose pipeline would not fit in memory (header only; ``reading``: its ImageOptions).
+
+    With ``segmentation.chunks`` (its SegmentationOptions) the estimate is that
+    of the chunked run (:func:`morphopack.analysis.chunked_segmentation.chunked_bytes`,
+    the halo taken as ``segmentation.halo`` or a quarter of the chunk edge).
+    """
     header = image_header(path, reading)
     if header is None:
         return
@@ -105,6 +111,12 @@ def check_image(path, reading, what="image") -> None:
     if any(s < 0 for s in shape):
         return
     voxels = "x".join(str(s) for s in shape)
+    chunks = getattr(segmentation, "chunks", None)
+    if chunks:
+        halo = segmentation.halo if segmentation.halo is not None else max(1, int(chunks) // 4)
+        check_memory(chunked_bytes(shape, dtype, int(chunks), int(halo)),
+                     f"{path}: {what} of {voxels} {dtype} voxels in chunks of {chunks}^3 (halo {halo})")
+        return
     check_memory(image_bytes(shape, dtype), f"{path}: {what} of {voxels} {dtype} voxels")
 
 
@@ -118,7 +130,7 @@ def check_measure(settings) -> None:
     structure = settings.structure
     check_measure_options(settings)
     if structure.is_image(settings.packing):
-        check_image(settings.packing, structure.image, "segmenting an image")
+        check_image(settings.packing, structure.image, "segmenting an image", structure.segmentation)
         return
     if settings.two_point and (settings.hmax is not None or settings.dh is not None):
         radius = None
@@ -172,7 +184,7 @@ def check_voxelize(settings) -> None:
 def check_reference(path, structure) -> None:
     """Guard of a reconstruction's reference (a StructureInput): an image is checked as image2spheres checks it."""
     if path is not None and structure.is_image(path):
-        check_image(path, structure.image, "segmenting the reference image")
+        check_image(path, structure.image, "segmenting the reference image", structure.segmentation)
 
 
 def _read(path, format):

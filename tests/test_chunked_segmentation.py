@@ -1,0 +1,104 @@
+"""Chunked (out-of-core, Dask) segmentation against the in-memory pipeline, grain for grain."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from morphopack.analysis.chunked_segmentation import chunked_bytes, segment_chunked
+from morphopack.analysis.grain_shapes import sphericity
+from morphopack.analysis.images import VoxelImage, read_image, write_image
+from morphopack.analysis.resources import image_bytes
+from morphopack.analysis.segmentation import label_moments, segment
+from morphopack.analysis.voxelize import voxelize
+from morphopack.packing.errors import InputError
+from morphopack.packing.lattice import fcc_packing
+from morphopack.packing.montecarlo import MonteCarlo
+
+
+def grey_image(path, n, cells, fraction=0.5, seed=3, sweeps=10):
+    """A blurred, noisy uint8 image (n³ voxels, closed faces) of an FCC packing moved by Monte Carlo."""
+    mc = MonteCarlo(fcc_packing(fraction, cells), seed=seed)
+    mc.run(sweeps)
+    packing = mc.packing
+    image = voxelize(packing, packing.box_size[0] / n, partial_volume=True, blur=1.0, noise=0.1, levels=(64, 192),
+                     dtype="uint8", seed=seed)
+    write_image(VoxelImage(image.data, image.voxel_size, image.origin, True, (False, False, False)), path)
+    return path
+
+
+def first_voxel_order(labels, n):
+    """In-memory labels renumbered 1…n in the raster order of each grain's first voxel, and that order."""
+    values, first = np.unique(labels.ravel(), return_index=True)
+    order = values[1:][np.argsort(first[1:], kind="stable")]
+    renumber = np.zeros(n + 1, dtype=np.int32)
+    renumber[order] = np.arange(1, n + 1)
+    return renumber[labels], order
+
+
+def assert_same_grains(seg, chunked, labels_path=None, shapes=True):
+    """The chunked result holds the in-memory grains: same voxels, same centroids and sphericity bit for bit."""
+    relabelled, order = first_voxel_order(seg.labels, seg.n)
+    assert chunked.n == seg.n
+    assert chunked.threshold == seg.threshold and chunked.mask_voxels == seg.mask_voxels
+    counts, centroids = label_moments(seg.labels, seg.n)
+    np.testing.assert_array_equal(chunked.voxels, counts[order])
+    np.testing.assert_array_equal(chunked.centroids, centroids[order])
+    if shapes:
+        np.testing.assert_array_equal(chunked.sphericity, sphericity(seg.labels, seg.n)[order - 1])
+    np.testing.assert_array_equal(chunked.middle, relabelled[seg.labels.shape[0] // 2])
+    if labels_path is not None:
+        np.testing.assert_array_equal(np.load(labels_path), relabelled)
+
+
+@pytest.fixture(scope="module")
+def small(tmp_path_factory):
+    return grey_image(tmp_path_factory.mktemp("chunked") / "small.npy", 56, 4)
+
+
+@pytest.mark.parametrize("method", ["none", "erode", "watershed"])
+def test_chunks_equal_in_memory(small, tmp_path, method):
+    """Chunks of 28³ with a halo of 6 (grown where a grain needs more) give the in-memory grains and labels."""
+    image = read_image(small)
+    seg = segment(image, "otsu", smooth=1.0, separate=method, min_volume=3)
+    chunked = segment_chunked(small, 28, smooth=1.0, separate=method, min_volume=3, halo=6,
+                              labels_path=tmp_path / "labels.npy")
+    assert chunked.parameters["chunks"] == 8
+    assert chunked.parameters["largest_halo_voxels"] > 6  # some chunk needed a wider halo
+    assert_same_grains(seg, chunked, tmp_path / "labels.npy")
+    assert chunked.border.sum() > 0 and (~chunked.border).sum() > 0
+
+
+def test_chunked_options_are_checked(small, tmp_path):
+    """Periodic images, unknown methods and tiny chunks are one-line errors."""
+    with pytest.raises(InputError, match="periodic"):
+        segment_chunked(small, 24, periodic=True)
+    with pytest.raises(InputError, match="separation"):
+        segment_chunked(small, 24, separate="magic")
+    with pytest.raises(InputError, match="at least 8"):
+        segment_chunked(small, 4)
+    with pytest.raises(InputError, match="all matrix"):
+        segment_chunked(small, 24, threshold=255.0, separate="none")
+
+
+def test_chunked_memory_estimate_scales_with_blocks():
+    """The estimate grows with the block (chunk + 2 halo), far below the in-memory one for large images."""
+    small_blocks = chunked_bytes((1024,) * 3, "uint16", 128, 32)
+    large_blocks = chunked_bytes((1024,) * 3, "uint16", 256, 32)
+    assert small_blocks < large_blocks < image_bytes((1024,) * 3, "uint16") / 4
+    assert chunked_bytes((2048,) * 3, "uint8", 128, 40) < 24 * 2**30 < image_bytes((2048,) * 3, "uint8")
+
+
+@pytest.mark.slow
+def test_distributed_cluster_equals_in_memory(tmp_path):
+    """256³ in chunks of 128³ on a LocalCluster of 2 workers: the in-memory watershed grains, label for label."""
+    distributed = pytest.importorskip("distributed")
+    path = grey_image(tmp_path / "image.npy", 256, 10, fraction=0.3, sweeps=4)
+    image = read_image(path)
+    seg = segment(image, "otsu", separate="watershed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        chunked = segment_chunked(path, 128, separate="watershed", client=client, labels_path=tmp_path / "labels.npy",
+                                  shapes=False)
+    assert chunked.parameters["scheduler"] == "distributed" and chunked.parameters["chunks"] == 8
+    assert_same_grains(seg, chunked, tmp_path / "labels.npy", shapes=False)
