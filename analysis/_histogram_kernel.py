@@ -16,6 +16,8 @@ State layout (S window specs = shape × orientation; arrays owned by
 ``offset``  (S + 1,)  int64    start of each spec's windows in ``counts``
                                (window (i, j, k) at offset + (i·n_y + j)·n_z + k)
 ``counts``  (W_tot,)  int64    centres (images included) in each window
+``active``  (W_tot,)  bool     the window belongs to the histogram (False: outside
+                               a mask; counted, never binned)
 ``hist``    (S, K)    int64    h_c = number of windows with count c
 ``cum``     (S, K)    int64    C_c = Σ_{c' ≤ c} h_c' (cumulative, for the EMD)
 ``ref_f``   (S, K)    float64  reference frequencies r_c (0 when no reference)
@@ -56,7 +58,7 @@ _PLUS, _MINUS = np.int64(1), np.int64(-1)
 _NONE, _COUNT_ONLY = np.int64(NONE), np.int64(COUNT_ONLY)
 
 #: Order of the arrays in ``WindowCounts.kernel_state``.
-STATE = ("geom", "ints", "rot", "kind", "offset", "counts", "hist", "cum",
+STATE = ("geom", "ints", "rot", "kind", "offset", "counts", "active", "hist", "cum",
          "ref_f", "ref_F", "nwin", "weight", "metric", "buf")
 
 
@@ -142,7 +144,7 @@ def _rotated_windows(x, w, geom, ints, rot, buf):
 
 
 @njit(cache=True)
-def _update_all(x, sign, geom, ints, rot, kind, offset, counts, hist, cum, ref_f, ref_F, nwin, weight, m, buf):
+def _update_all(x, sign, geom, ints, rot, kind, offset, counts, active, hist, cum, ref_f, ref_F, nwin, weight, m, buf):
     """Add (+1) or remove (−1) centre x in every spec; return (Σ_s w_s·Δd_s, largest count reached).
 
     For each spec, buf[3, :k] receives the windows holding x (once per image
@@ -219,7 +221,7 @@ def _update_all(x, sign, geom, ints, rot, kind, offset, counts, hist, cum, ref_f
             t = c + sign
             counts[lin] = t
             top = max(top, t)
-            if m == COUNT_ONLY:
+            if m == COUNT_ONLY or not active[lin]:
                 continue
             b = c if sign > 0 else t  # the one cumulative bin that changes
             if m == EMD:
@@ -240,22 +242,22 @@ def _update_all(x, sign, geom, ints, rot, kind, offset, counts, hist, cum, ref_f
 
 
 @njit(cache=True)
-def update(x, sign, geom, ints, rot, kind, offset, counts, hist, cum, ref_f, ref_F, nwin, weight, metric, buf):
+def update(x, sign, geom, ints, rot, kind, offset, counts, active, hist, cum, ref_f, ref_F, nwin, weight, metric, buf):
     """Add (sign = +1) or remove (sign = −1) the centre x in every spec.
 
     Returns (Δ distance, largest count reached). Removing a centre that was
     never added corrupts the state (the caller keeps track of who is in).
     """
-    return _update_all(x, sign, geom, ints, rot, kind, offset, counts, hist, cum, ref_f, ref_F, nwin, weight,
+    return _update_all(x, sign, geom, ints, rot, kind, offset, counts, active, hist, cum, ref_f, ref_F, nwin, weight,
                        metric[0], buf)
 
 
 @njit(cache=True)
-def count_many(X, geom, ints, rot, kind, offset, counts, hist, cum, ref_f, ref_F, nwin, weight, metric, buf):
+def count_many(X, geom, ints, rot, kind, offset, counts, active, hist, cum, ref_f, ref_F, nwin, weight, metric, buf):
     """Add every row of X (N, 3) to ``counts`` only (``hist``/``cum`` untouched); return the largest count."""
     top = 0
     for p in range(X.shape[0]):
-        _, t = _update_all(X[p], _PLUS, geom, ints, rot, kind, offset, counts, hist, cum, ref_f, ref_F, nwin, weight,
+        _, t = _update_all(X[p], _PLUS, geom, ints, rot, kind, offset, counts, active, hist, cum, ref_f, ref_F, nwin, weight,
                            _COUNT_ONLY, buf)
         if t > top:
             top = t
@@ -263,42 +265,42 @@ def count_many(X, geom, ints, rot, kind, offset, counts, hist, cum, ref_f, ref_F
 
 
 @njit(cache=True)
-def move(x_old, x_new, geom, ints, rot, kind, offset, counts, hist, cum, ref_f, ref_F, nwin, weight, metric, buf):
+def move(x_old, x_new, geom, ints, rot, kind, offset, counts, active, hist, cum, ref_f, ref_F, nwin, weight, metric, buf):
     """Commit a move x_old → x_new (both already wrapped); return (Δ distance, top)."""
     m = metric[0]
-    d1, t1 = _update_all(x_old, _MINUS, geom, ints, rot, kind, offset, counts, hist, cum, ref_f, ref_F, nwin, weight,
+    d1, t1 = _update_all(x_old, _MINUS, geom, ints, rot, kind, offset, counts, active, hist, cum, ref_f, ref_F, nwin, weight,
                          m, buf)
-    d2, t2 = _update_all(x_new, _PLUS, geom, ints, rot, kind, offset, counts, hist, cum, ref_f, ref_F, nwin, weight,
+    d2, t2 = _update_all(x_new, _PLUS, geom, ints, rot, kind, offset, counts, active, hist, cum, ref_f, ref_F, nwin, weight,
                          m, buf)
     return d1 + d2, max(t1, t2)
 
 
 @njit(cache=True)
-def trial_move(x_old, x_new, geom, ints, rot, kind, offset, counts, hist, cum, ref_f, ref_F, nwin, weight, metric,
+def trial_move(x_old, x_new, geom, ints, rot, kind, offset, counts, active, hist, cum, ref_f, ref_F, nwin, weight, metric,
                buf):
     """Δ distance of the move x_old → x_new; the state is left unchanged (apply, then revert).
 
     Callable from other jitted code (the annealing loop) with ``*kernel_state``.
     """
     m = metric[0]
-    d1, _ = _update_all(x_old, _MINUS, geom, ints, rot, kind, offset, counts, hist, cum, ref_f, ref_F, nwin, weight,
+    d1, _ = _update_all(x_old, _MINUS, geom, ints, rot, kind, offset, counts, active, hist, cum, ref_f, ref_F, nwin, weight,
                         m, buf)
-    d2, _ = _update_all(x_new, _PLUS, geom, ints, rot, kind, offset, counts, hist, cum, ref_f, ref_F, nwin, weight,
+    d2, _ = _update_all(x_new, _PLUS, geom, ints, rot, kind, offset, counts, active, hist, cum, ref_f, ref_F, nwin, weight,
                         m, buf)
-    _update_all(x_new, _MINUS, geom, ints, rot, kind, offset, counts, hist, cum, ref_f, ref_F, nwin, weight,
+    _update_all(x_new, _MINUS, geom, ints, rot, kind, offset, counts, active, hist, cum, ref_f, ref_F, nwin, weight,
                 _NONE, buf)
-    _update_all(x_old, _PLUS, geom, ints, rot, kind, offset, counts, hist, cum, ref_f, ref_F, nwin, weight,
+    _update_all(x_old, _PLUS, geom, ints, rot, kind, offset, counts, active, hist, cum, ref_f, ref_F, nwin, weight,
                 _NONE, buf)
     return d1 + d2
 
 
 @njit(cache=True)
-def trial_update(x, sign, geom, ints, rot, kind, offset, counts, hist, cum, ref_f, ref_F, nwin, weight, metric,
+def trial_update(x, sign, geom, ints, rot, kind, offset, counts, active, hist, cum, ref_f, ref_F, nwin, weight, metric,
                  buf):
     """Δ distance of adding (sign = +1) or deleting (−1) the centre x; the state is left unchanged."""
-    d, _ = _update_all(x, sign, geom, ints, rot, kind, offset, counts, hist, cum, ref_f, ref_F, nwin, weight,
+    d, _ = _update_all(x, sign, geom, ints, rot, kind, offset, counts, active, hist, cum, ref_f, ref_F, nwin, weight,
                        metric[0], buf)
-    _update_all(x, -sign, geom, ints, rot, kind, offset, counts, hist, cum, ref_f, ref_F, nwin, weight,
+    _update_all(x, -sign, geom, ints, rot, kind, offset, counts, active, hist, cum, ref_f, ref_F, nwin, weight,
                 _NONE, buf)
     return d
 

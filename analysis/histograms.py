@@ -734,8 +734,11 @@ class WindowCounts:
     ----------
     packing : Packing
         Initial centres; the box gives the wrapping of moved centres.
-    windows, orientations, step, region
-        As in :func:`local_number_histograms`.
+    windows, orientations, step, region, mask
+        As in :func:`local_number_histograms`: with a ``mask`` only the
+        windows wholly inside it make the histograms (the others are counted
+        and never binned), the same windows as ``local_number_histograms``
+        with that mask.
 
     Notes
     -----
@@ -780,14 +783,24 @@ class WindowCounts:
     >>> if dd <= 0: wc.move(7, new_position)
     """
 
-    def __init__(self, packing: Packing, windows, orientations=("x", "y", "z"), step=None, region=None):
+    def __init__(self, packing: Packing, windows, orientations=("x", "y", "z"), step=None, region=None, mask=None):
         if not isinstance(packing, Packing):
             raise InputError(f"WindowCounts needs a Packing, got {type(packing).__name__}")
         self._specs = window_specs(windows, orientations, step)
+        if mask is not None:
+            if region is not None:
+                raise InputError("give a region or a mask, not both")
+            if not all(s.aligned for s in self._specs):
+                raise InputError("windows inside a mask must be axis-aligned (orientations x, y, z)")
+            mask = _mask_image(mask)
+            region = np.concatenate([mask.lo, mask.hi])
+        self._mask = mask
         self._domain = make_domain(packing, region)
         self._box = (packing.lo.copy(), packing.hi.copy(), packing.periodic.copy())
         grids = [_grid(s, self._domain) for s in self._specs]
         self._grids = grids
+        inside = windows_inside_mask(mask, grids) if mask is not None else [np.ones(tuple(g.n), bool) for g in grids]
+        self._inside = inside
         S = len(grids)
         geom = np.zeros((S, 6, 3))
         ints = np.zeros((S, 3, 3), np.int64)
@@ -805,8 +818,8 @@ class WindowCounts:
             axis_len, list_len = max(axis_len, a), max(list_len, b)
         self._margin = max([g.multiplicity for g in grids] + [1]) + 1
         self._geom, self._ints, self._rot, self._kind, self._offset = geom, ints, rot, kind, offset
-        self._nwin = np.array([max(g.windows, 1) for g in grids], dtype=np.float64)
-        self._windows = np.array([g.windows for g in grids], np.int64)
+        self._nwin = np.array([max(int(np.count_nonzero(a)), 1) for a in inside], dtype=np.float64)
+        self._active = np.concatenate([a.ravel() for a in inside] + [np.zeros(0, bool)])
         self._weight = np.ones(S)
         self._metric = np.full(1, _k.NONE, np.int64)
         self._buf = np.zeros((4, max(axis_len, list_len)), np.int64)
@@ -833,8 +846,8 @@ class WindowCounts:
     @property
     def kernel_state(self) -> tuple:
         """The kernel arrays, in the order of ``_histogram_kernel.STATE`` (shared, not copies)."""
-        return (self._geom, self._ints, self._rot, self._kind, self._offset, self._counts, self._hist, self._cum,
-                self._ref_f, self._ref_F, self._nwin, self._weight, self._metric, self._buf)
+        return (self._geom, self._ints, self._rot, self._kind, self._offset, self._counts, self._active, self._hist,
+                self._cum, self._ref_f, self._ref_F, self._nwin, self._weight, self._metric, self._buf)
 
     @property
     def capacity_limit(self) -> int:
@@ -847,7 +860,7 @@ class WindowCounts:
         S = len(self._specs)
         hist = np.zeros((S, K), np.int64)
         for w in range(S):
-            c = self._counts[self._offset[w]:self._offset[w + 1]]
+            c = self._counts[self._offset[w]:self._offset[w + 1]][self._active[self._offset[w]:self._offset[w + 1]]]
             if c.size:
                 hist[w, :top + 1] = np.bincount(c, minlength=top + 1)
         self._hist = hist
@@ -933,6 +946,13 @@ class WindowCounts:
     @property
     def histograms(self) -> Histograms:
         """The current :class:`Histograms`."""
+        if self._mask is not None:
+            mask = self._mask
+            volume = float(np.count_nonzero(mask.data) * np.prod(mask.voxel_size))
+            n_in = _centres_in_mask(self._pos[self.indices], mask)
+            items = tuple(WindowHistogram(s, self.counts(k)[self._inside[k]], self.histogram(k), n_in, volume, None,
+                                          self._inside[k]) for k, s in enumerate(self._specs))
+            return Histograms(items, self._domain)
         inside = self._domain.inside(self._pos[self.indices])
         n_in = int(np.count_nonzero(inside))
         items = tuple(WindowHistogram(s, self.counts(k), self.histogram(k), n_in, self._domain.volume,

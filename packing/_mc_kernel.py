@@ -11,9 +11,11 @@ per-sphere arrays are 64-byte aligned so that one row is one cache line):
 ``cells``   (M, C) int32    members of each cell, binned by *reference* centre
 ``ccount``  (M,)   int32    cell occupancies
 ``cell_of`` (N,)   int32    cell of each reference centre
-``box``     (8, 3) float64  rows: wrap_lo, wrap_hi, L, L/2, wall_lo, wall_hi, lo, n/L
+``box``     (9, 3) float64  rows: wrap_lo, wrap_hi, L, L/2, wall_lo, wall_hi, lo, n/L,
+                             container (c_x, c_y, R_c) of :mod:`packing.container`
                              (periodic axis: wrap bounds = box, walls = ∓inf, L/2 finite;
-                             closed axis: wrap bounds = ∓inf, walls = box, L/2 = inf)
+                             closed axis: wrap bounds = ∓inf, walls = box, L/2 = inf;
+                             R_c = inf: the box alone)
 ``ncell``   (3,)   int64    cells per axis, cell side h = L/n ≥ 2·r_max + skin
 
 Invariant: every sphere stays within skin/2 of its reference centre, and the
@@ -109,10 +111,18 @@ def _wrap(t, lo, hi, length):
 
 @njit(cache=True, inline="always")
 def _inside_walls(tx, ty, tz, ri, box):
-    """True iff a sphere of radius ri centred at t stays within the walls: box[4] + ri ≤ t ≤ box[5] − ri."""
+    """True iff a sphere of radius ri centred at t stays within the walls and the container.
+
+    Walls: box[4] + ri ≤ t ≤ box[5] − ri; container (row 8, z-axis cylinder):
+    ri ≤ R_c and (t_x − c_x)² + (t_y − c_y)² ≤ (R_c − ri)², always true for R_c = ∞.
+    """
+    ex = tx - box[8, 0]
+    ey = ty - box[8, 1]
+    rc = box[8, 2] - ri
     return (tx >= box[4, 0] + ri and tx <= box[5, 0] - ri
             and ty >= box[4, 1] + ri and ty <= box[5, 1] - ri
-            and tz >= box[4, 2] + ri and tz <= box[5, 2] - ri)
+            and tz >= box[4, 2] + ri and tz <= box[5, 2] - ri
+            and rc >= 0.0 and ex * ex + ey * ey <= rc * rc)
 
 
 @njit(cache=True, inline="always")

@@ -154,6 +154,10 @@ class Annealing(TrialCounts):
         start).
     tolerance : float
         τ of the acceptance rule (distance units).
+    container : Container, optional
+        Region every sphere must stay wholly inside (:mod:`packing.container`,
+        e.g. the cylinder of a specimen); a move leaving it is rejected.
+        Default: the box.
 
     Notes
     -----
@@ -166,7 +170,8 @@ class Annealing(TrialCounts):
     _TRIALS, _ACCEPTED = kernel.TRIALS, kernel.ACCEPTED
 
     def __init__(self, packing: Packing, control: HistogramControl, *, steps=None, d0=None, alpha=None,
-                 strict=False, epsilon=0.0, seed=0, skin=None, records=_RECORDS, tolerance=TOLERANCE):
+                 strict=False, epsilon=0.0, seed=0, skin=None, records=_RECORDS, tolerance=TOLERANCE,
+                 container=None):
         if not isinstance(packing, Packing):
             raise InputError(f"Annealing needs a Packing, got {type(packing).__name__}")
         if not isinstance(control, HistogramControl):
@@ -184,7 +189,7 @@ class Annealing(TrialCounts):
         skin = 0.8 * float(radii.mean()) if skin is None else skin
         # MonteCarlo validates the packing (overlaps, walls, box) and builds the
         # hard-sphere state in its internal order; its own generator is not used.
-        self._mc = MonteCarlo(packing, seed=self._seed, skin=skin)
+        self._mc = MonteCarlo(packing, seed=self._seed, skin=skin, container=container)
         self._control = control
         self._rng = np.random.Generator(np.random.PCG64(self._seed))
         self._trial = np.zeros(5)

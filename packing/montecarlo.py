@@ -58,6 +58,7 @@ import numpy as np
 from . import _eventchain_kernel as chains
 from . import _mc_kernel as kernel
 from . import _mc_parallel_kernel as parallel
+from .container import Container, check_contained
 from .errors import InputError
 from .model import Packing
 
@@ -148,6 +149,10 @@ class MonteCarlo(TrialCounts):
         stays within skin/2 of where the list was made. Affects speed only,
         never the trajectory. Default: :func:`default_skin`. Event chains
         need skin ≥ R_mean/1000 (a flight goes on by skin/2 per re-listing).
+    container : Container, optional
+        Region every sphere must stay wholly inside (:mod:`packing.container`,
+        e.g. a cylinder); a move leaving it is rejected. Default: the box.
+        Not for event chains.
     schedule : {"sequential", "checkerboard"}
         Order of the trial moves. ``sequential`` (default): each trial picks
         a sphere of the whole packing (Notes). ``checkerboard`` (metropolis
@@ -199,7 +204,7 @@ class MonteCarlo(TrialCounts):
     """
 
     def __init__(self, packing: Packing, *, move="paper", step=None, repeats=10, seed=0,
-                 target_acceptance=0.4, tune_sweeps=0, skin=None, chain_length=None,
+                 target_acceptance=0.4, tune_sweeps=0, skin=None, chain_length=None, container=None,
                  schedule=SEQUENTIAL, threads=None):
         if not isinstance(packing, Packing):
             raise InputError(f"MonteCarlo needs a Packing, got {type(packing).__name__}")
@@ -248,9 +253,15 @@ class MonteCarlo(TrialCounts):
         lo, hi, periodic = packing.lo, packing.hi, packing.periodic
         length = hi - lo
         _check_box(packing, r_max)
+        container = Container() if container is None else container
+        if not isinstance(container, Container):
+            raise InputError(f"container must be a Container, got {type(container).__name__}")
+        if event_chain and not container.is_box:
+            raise InputError("event chains run in the box only, not in a cylinder container")
+        check_contained(packing, container, "initial packing")
         # list cut r_i + r_j + skin (+ margin against rounding); cells one cut wide
         margin = 1e-9 * (2.0 * r_max + skin + float(np.max(length)))
-        box, ncell = _box_arrays(lo, hi, periodic, 2.0 * r_max + skin + 2.0 * margin, n)
+        box, ncell = _box_arrays(lo, hi, periodic, 2.0 * r_max + skin + 2.0 * margin, n, container.kernel_row())
 
         # internal order: sorted by cell of the initial centres on a grid that
         # does not depend on skin or move, so neither changes the trajectory
@@ -294,6 +305,7 @@ class MonteCarlo(TrialCounts):
         self._lo, self._hi, self._periodic = lo, hi, periodic
         self._radii = radii
         self._box, self._ncell = box, ncell
+        self._container = container.kernel_row()
         self._perm, self._inv = perm, inv
         self._S = S
         self._nbr = nbr
@@ -623,7 +635,7 @@ class MonteCarlo(TrialCounts):
         used = np.arange(1, nbr.shape[1]) <= lengths[:, None]
         need(np.all((nbr[:, 1:] >= 0) & (nbr[:, 1:] < n) | ~used), "list entries")
         box, ncell = _box_arrays(self._lo, self._hi, self._periodic, 2.0 * float(self._radii.max()) + self._skin
-                                 + 2.0 * self._margin, n)
+                                 + 2.0 * self._margin, n, self._container)
         need(np.array_equal(box, self._box) and np.array_equal(ncell, self._ncell), "box and cells")
         m = int(np.prod(ncell))
         need(cells.dtype == ccount.dtype == cell_of.dtype == np.int32 and cells.shape[0] == m == ccount.shape[0]
@@ -759,8 +771,8 @@ def _aligned_copy(array):
 _MIN_CELL_LIMIT = 4096
 
 
-def _box_arrays(lo, hi, periodic, min_cell, n):
-    """The kernel's box rows (see packing._mc_kernel) and cells per axis.
+def _box_arrays(lo, hi, periodic, min_cell, n, container=(0.0, 0.0, np.inf)):
+    """The kernel's box rows (see packing._mc_kernel; row 8 the container's (c_x, c_y, R_c)) and cells per axis.
 
     Cells are at least ``min_cell`` wide, and widened uniformly when needed so
     that there are at most max(4096, 16·N) of them: memory stays O(N) in
@@ -768,16 +780,17 @@ def _box_arrays(lo, hi, periodic, min_cell, n):
     """
     length = hi - lo
     inf = np.inf
-    box = np.empty((8, 3))
+    box = np.empty((9, 3))
     limit = max(_MIN_CELL_LIMIT, 16 * n)
     min_cell = max(min_cell, float(np.prod(length) / limit) ** (1.0 / 3.0))
     ncell = np.maximum(1, np.floor(length / min_cell)).astype(np.int64)
     for a in range(3):
         if periodic[a]:
-            box[:, a] = (lo[a], hi[a], length[a], 0.5 * length[a], -inf, inf, lo[a], 0.0)
+            box[:8, a] = (lo[a], hi[a], length[a], 0.5 * length[a], -inf, inf, lo[a], 0.0)
         else:
-            box[:, a] = (-inf, inf, length[a], inf, lo[a], hi[a], lo[a], 0.0)
+            box[:8, a] = (-inf, inf, length[a], inf, lo[a], hi[a], lo[a], 0.0)
     box[7] = ncell / length
+    box[8] = container
     return box, ncell
 
 

@@ -26,7 +26,18 @@ Implantation (:func:`implant`)
     them in a random order; δ ≥ 2·r_max guarantees non-overlap (otherwise
     InputError: the structure is too dense for an ordered start with these
     radii). Random translations (:class:`packing.montecarlo.MonteCarlo`)
-    then remove the order.
+    then remove the order. In a container (:mod:`packing.container`, e.g. the
+    cylinder of a specimen) only the sites where a sphere of radius r_max lies
+    wholly inside count, and the lattice is refined until N of them remain.
+
+Random implantation (:func:`random_implant`)
+    Very unequal radii (r_max several times the mean, as for the aggregates
+    of a concrete) do not fit on a lattice of spacing 2·r_max at useful
+    densities. Random sequential addition, largest sphere first, places them
+    instead: each sphere at the first of up to ``attempts`` uniform positions
+    in the container that overlaps no sphere already placed (the small ones
+    fill the gaps between the large). :func:`start_packing` takes the lattice
+    when it holds the spheres and this otherwise.
 """
 
 from __future__ import annotations
@@ -36,6 +47,8 @@ import math
 
 import numpy as np
 
+from ._implant_kernel import random_fill
+from .container import Container
 from .errors import InputError
 from .model import Packing
 
@@ -172,7 +185,7 @@ def lattice_cells(n, lo, hi, periodic, r_max):
     return best[1], best[2]
 
 
-def implant(radii, lo, hi, periodic, seed=0) -> Packing:
+def implant(radii, lo, hi, periodic, seed=0, container=None) -> Packing:
     """Spheres of the given radii on random sites of an FCC-like lattice filling the box.
 
     Parameters
@@ -184,11 +197,14 @@ def implant(radii, lo, hi, periodic, seed=0) -> Packing:
     periodic : array_like of 3 bool
     seed : int
         Seed of the choice of sites and of the assignment of radii.
+    container : Container, optional
+        Keep only the sites where a sphere of radius r_max lies wholly inside
+        it (default: the box).
 
     Returns
     -------
     Packing
-        Overlap-free, inside the walls of closed axes.
+        Overlap-free, inside the walls of closed axes and the container.
 
     Raises
     ------
@@ -204,13 +220,41 @@ def implant(radii, lo, hi, periodic, seed=0) -> Packing:
     periodic = np.asarray(periodic, dtype=bool)
     n = radii.size
     r_max = float(radii.max())
-    k, delta = lattice_cells(n, lo, hi, periodic, r_max)
+    container = _container(container, lo, hi, periodic)
+    sites, delta = _sites(n, lo, hi, periodic, r_max, container)
     if delta < 2.0 * r_max:
         volume = float(np.prod(hi - lo))
         p = float(np.sum(4.0 / 3.0 * math.pi * radii**3)) / volume
         raise InputError(
             f"{n} spheres (p = {p:.4f}, r_max = {r_max:g}) do not fit apart on a lattice of this box "
             f"(smallest site distance {delta:.4g} < 2 r_max = {2 * r_max:g}); lower the density or the largest radius")
+    rng = np.random.Generator(np.random.PCG64(seed))
+    chosen = np.sort(rng.choice(len(sites), size=n, replace=False))
+    return Packing(sites[chosen], rng.permutation(radii), lo, hi, periodic)
+
+
+def _container(container, lo, hi, periodic):
+    container = Container() if container is None else container
+    if not isinstance(container, Container):
+        raise InputError(f"container must be a Container, got {type(container).__name__}")
+    container.check_box(lo, hi, periodic)
+    return container
+
+
+def _sites(n, lo, hi, periodic, r_max, container):
+    """(sites inside the container, smallest site distance δ) of the lattice with at least n of them."""
+    want = n
+    for _ in range(60):
+        k, delta = lattice_cells(want, lo, hi, periodic, r_max)
+        sites = _lattice_sites(k, lo, hi, periodic, r_max)
+        sites = sites[container.inside(sites, np.full(len(sites), r_max))]
+        if len(sites) >= n:
+            return sites, delta
+        want = max(want + 1, int(math.ceil(want * 1.02 * n / max(len(sites), 1))))
+    raise InputError(f"no lattice of the box puts {n} sites inside the {container.describe()} container")
+
+
+def _lattice_sites(k, lo, hi, periodic, r_max):
     h = _half_spacings(k, hi - lo, periodic, r_max)
     axes = []
     for d in range(3):
@@ -222,6 +266,76 @@ def implant(radii, lo, hi, periodic, seed=0) -> Packing:
     if not periodic.all():
         closed = ~periodic
         sites[:, closed] = np.clip(sites[:, closed], lo[closed] + r_max, hi[closed] - r_max)
+    return sites
+
+
+def random_implant(radii, lo, hi, periodic, seed=0, container=None, attempts=20000) -> Packing:
+    """Spheres of the given radii placed by random sequential addition, largest first (module docstring).
+
+    Parameters
+    ----------
+    radii : array_like (N,)
+        Radii (length units), N ≥ 1.
+    lo, hi, periodic
+        The box (walls on closed axes).
+    seed : int
+        Seed of ``np.random.Generator(np.random.PCG64(seed))`` (positions).
+    container : Container, optional
+        Every sphere wholly inside it (default: the box).
+    attempts : int
+        Positions tried per sphere before giving up.
+
+    Returns
+    -------
+    Packing
+        Overlap-free, in the given radius order (not sorted).
+
+    Raises
+    ------
+    InputError
+        When a sphere finds no room in ``attempts`` positions (too dense).
+    """
+    radii = np.asarray(radii, dtype=np.float64).reshape(-1)
+    if radii.size == 0 or not np.all(np.isfinite(radii)) or np.any(radii <= 0):
+        raise InputError("random_implant needs at least one radius, all finite and > 0")
+    if isinstance(attempts, bool) or int(attempts) != attempts or attempts < 1:
+        raise InputError(f"attempts must be a positive integer, got {attempts!r}")
+    lo = np.asarray(lo, dtype=np.float64)
+    hi = np.asarray(hi, dtype=np.float64)
+    periodic = np.asarray(periodic, dtype=bool)
+    container = _container(container, lo, hi, periodic)
+    r_max = float(radii.max())
+    length = hi - lo
+    room = np.where(periodic, length, length - 2.0 * r_max)
+    if np.any(room < 0) or (not container.is_box and r_max > container.radius):
+        raise InputError(f"a sphere of radius {r_max:g} does not fit in the {container.describe()} container "
+                         f"of the box {length.tolist()}")
+    order = np.argsort(-radii, kind="stable")
+    ncell = np.maximum(1, np.floor(length / (2.0 * r_max))).astype(np.int64)
+    ncell = np.minimum(ncell, max(1, int(round((16 * radii.size) ** (1 / 3)))))
     rng = np.random.Generator(np.random.PCG64(seed))
-    chosen = np.sort(rng.choice(len(sites), size=n, replace=False))
-    return Packing(sites[chosen], rng.permutation(radii), lo, hi, periodic)
+    centres, placed = random_fill(rng, radii[order], lo, hi, periodic, container.kernel_row(), ncell, int(attempts))
+    if placed < radii.size:
+        volume = container.volume(lo, hi)
+        p = float(np.sum(4.0 / 3.0 * math.pi * radii**3)) / volume
+        raise InputError(f"random implantation of {radii.size} spheres (p = {p:.4f} in the {container.describe()} "
+                         f"container) found no room for sphere {placed + 1} (radius {radii[order][placed]:g}) "
+                         f"in {attempts} positions; lower the density")
+    out = np.empty_like(centres)
+    out[order] = centres
+    return Packing(out, radii, lo, hi, periodic)
+
+
+def start_packing(radii, lo, hi, periodic, seed=0, container=None):
+    """(packing, method): the lattice implantation when it holds the spheres, else the random one.
+
+    ``method`` is ``"lattice"`` or ``"random"`` (:func:`implant`,
+    :func:`random_implant`); InputError when neither places them.
+    """
+    try:
+        return implant(radii, lo, hi, periodic, seed=seed, container=container), "lattice"
+    except InputError as lattice_error:
+        try:
+            return random_implant(radii, lo, hi, periodic, seed=seed, container=container), "random"
+        except InputError as error:
+            raise InputError(f"{lattice_error}; {error}") from None

@@ -105,7 +105,8 @@ def write_packing(packing, path, format=None, **options):
         A name in :data:`FORMATS`; default: from the extension of ``path``.
     **options
         Passed to the format's writer: ``density=`` (liggghts-data, default
-        2500), ``timestep=`` (liggghts-dump, default 0).
+        2500), ``timestep=`` (liggghts-dump, default 0), ``comments=`` (yade
+        text: extra ``# ...`` lines, e.g. the container of a reconstruction).
 
     Raises
     ------

@@ -74,11 +74,13 @@ def read(path):
     return spheres_to_packing(source, centres, radii, linenos, box.box)
 
 
-def write(packing, path):
-    """Write ``packing`` as YADE text (``#format x_y_z_r``, box comments, ``x y z r`` lines)."""
+def write(packing, path, comments=()):
+    """Write ``packing`` as YADE text (``#format x_y_z_r``, box comments, ``comments`` as ``# ...``, ``x y z r`` lines)."""
     with atomic_write(path) as handle:
         handle.write("#format x_y_z_r\n")
         for line in box_comment_lines(packing):
             handle.write(line + "\n")
+        for line in comments:
+            handle.write(f"# {line}\n")
         for line in sphere_lines(packing):
             handle.write(line + "\n")

@@ -8,6 +8,7 @@ from morphopack.workflows.cli.arguments import add_image_arguments, add_segmenta
 from morphopack.workflows.cli.command_scene import command_parser, option_keys
 from morphopack.workflows.pipelines.image2spheres import Image2SpheresSettings, image2spheres
 from morphopack.workflows.pipelines.options import from_mapping
+from morphopack.workflows.runtime.datasets import expand_datasets
 from morphopack.workflows.runtime.guards import check_image
 
 HELP = ("Segment a 3D image (tomography) into grains: threshold, label, separate touching grains; write "
@@ -59,7 +60,8 @@ def scene_keys():
 
 
 def scene_step(options, out, progress):
-    """Scene step ``image2spheres``: ``image`` (default image.tif) and ``output`` (default
+    """Scene step ``image2spheres``: ``image`` (default image.tif; ``{dataset:NAME/FILE}`` names a fetched
+    data set, e.g. ``{dataset:concrete/neutron}``) and ``output`` (default
     image2spheres) relative to the scene's output folder; other keys are option dest names
     (``separate = "watershed"``, ``smooth = 1.0``, ``periodic = true``…)."""
     settings = scene_settings(options, out)
@@ -69,7 +71,7 @@ def scene_step(options, out, progress):
 
 def scene_settings(options, out) -> Image2SpheresSettings:
     """The checked settings of an ``[image2spheres]`` table (checked before any step of the scene runs)."""
-    values = {**options, "image": out / options.get("image", DEFAULTS.image),
+    values = {**options, "image": out / expand_datasets(options.get("image", DEFAULTS.image)),
               "output": out / options.get("output", DEFAULTS.output)}
     if values.get("raw_shape") is not None:
         values["raw_shape"] = tuple(values["raw_shape"])

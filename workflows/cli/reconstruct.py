@@ -14,6 +14,7 @@ from morphopack.workflows.pipelines.options import field_names, from_dict, from_
 from morphopack.workflows.pipelines.reconstruct import (BOXES, ENGINES, MC_MOVES, RADII, ReconstructSettings,
                                                         aggregate_reference, reconstruct)
 from morphopack.workflows.runtime import checkpoint
+from morphopack.workflows.runtime.datasets import expand_datasets
 from morphopack.workflows.runtime.guards import check_reference
 from morphopack.workflows.runtime.package_data import expand_data
 
@@ -147,7 +148,8 @@ def scene_settings(options, out):
     runs = base.pop("runs", None) or [{}]
     aggregates = base.pop("aggregates", None)
     sub = base.pop("output", "reconstruct")
-    base["reference"] = expand_data(str(base.get("reference", "{output}/packing.txt")).replace("{output}", str(out)))
+    base["reference"] = expand_datasets(expand_data(str(base.get("reference", "{output}/packing.txt"))
+                                                    .replace("{output}", str(out))))
     planned = []
     for extra in runs:
         opts = {**base, **extra}
@@ -157,7 +159,7 @@ def scene_settings(options, out):
             raise InputError(f"[reconstruct] runs: unknown keys {sorted(bad)}")
         if aggregates is not None and ({"reference", "windows", "region"} & set(extra)):
             raise InputError("[reconstruct] runs may not change reference, windows or region of an aggregates reference")
-        opts["reference"] = expand_data(str(opts["reference"]).replace("{output}", str(out)))
+        opts["reference"] = expand_datasets(expand_data(str(opts["reference"]).replace("{output}", str(out))))
         settings = from_mapping(ReconstructSettings, opts)
         settings.validate()
         planned.append((settings, target))
@@ -168,7 +170,9 @@ def scene_step(options, out, progress):
     """Scene step ``reconstruct``.
 
     Keys are the settings (``reference`` may contain ``{output}``, the
-    scene's output folder, and ``{data}``, the bundled data; relative paths
+    scene's output folder, ``{data}``, the bundled data, and
+    ``{dataset:NAME/FILE}``, a fetched data set such as
+    ``{dataset:concrete/neutron}``; relative paths
     are relative to the current folder), ``output`` (subfolder of the scene's output, default
     ``reconstruct``), and optionally:
 

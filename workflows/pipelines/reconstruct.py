@@ -6,7 +6,11 @@ hard-sphere structure whose local-number histograms match the reference's:
 
 1. **ordered implantation** of the spheres on a lattice of the simulation
    box (:func:`packing.polydisperse.implant`), at the reference density, or
-   at the denser D_sim given by ``--gap-from`` (gap generation);
+   at the denser D_sim given by ``--gap-from`` (gap generation); unequal
+   radii that do not fit on a lattice are placed by random sequential
+   addition, largest first (:func:`packing.polydisperse.start_packing`);
+   a specimen's spheres go wholly inside its container (the cylinder of its
+   field of view, :mod:`packing.container`), where every later move stays;
 2. **random translations** (:class:`packing.montecarlo.MonteCarlo`,
    ``--mc-sweeps``) to remove the order: the homogeneous *start*;
 3. with ``--gap-from``: **controlled deletion** down to the reference count
@@ -58,7 +62,8 @@ from morphopack.packing.errors import InputError
 from morphopack.packing.gaps import controlled_deletion, dense_count
 from morphopack.packing.model import Packing
 from morphopack.packing.montecarlo import MonteCarlo
-from morphopack.packing.polydisperse import count_for_density, draw_radii, implant
+from morphopack.packing.container import container_violations
+from morphopack.packing.polydisperse import count_for_density, draw_radii, start_packing
 
 from morphopack.workflows.runtime.checkpoint import EVERY, Checkpointer, CheckpointProgress
 from morphopack.workflows.runtime.overlaps import warn_if_overlapping
@@ -138,6 +143,8 @@ class ReconstructSettings:
 # ---------------------------------------------------------------------- the pipeline
 def simulation_box(reference: Reference, settings: ReconstructSettings):
     """(lo, hi, periodic) of the simulation: the reference domain, periodic on every axis with ``box=periodic``."""
+    if settings.box == "periodic" and not reference.container.is_box:
+        raise InputError(f"--box periodic does not apply to a reference in a {reference.container.kind} container")
     periodic = reference.periodic.copy() if settings.box == "reference" else np.ones(3, bool)
     return reference.lo.copy(), reference.hi.copy(), periodic
 
@@ -190,8 +197,12 @@ def _radii(n, sample, seed):
     return draw_radii(n, sample, seed=seed)
 
 
-def homogeneous_start(radii, lo, hi, periodic, settings, progress=False, checkpointer=None, state=None):
-    """Steps 1–2: lattice implantation, then random translations; returns (packing, record).
+def homogeneous_start(radii, lo, hi, periodic, settings, progress=False, checkpointer=None, state=None,
+                      container=None):
+    """Steps 1–2: lattice (or random) implantation, then random translations; returns (packing, record).
+
+    ``container`` (:class:`packing.container.Container`, default the box)
+    holds every sphere wholly, at the implantation and in every move.
 
     With a ``checkpointer``, ``state["mc"]`` holds the Monte Carlo engine
     (offered for a checkpoint between chunks; a resumed state continues it).
@@ -201,11 +212,12 @@ def homogeneous_start(radii, lo, hi, periodic, settings, progress=False, checkpo
     if state is not None and "mc" in state:
         mc = state["mc"]
     else:
-        lattice = implant(radii, lo, hi, periodic, seed=settings.seed)
+        lattice, implantation = start_packing(radii, lo, hi, periodic, seed=settings.seed, container=container)
         tune = min(20, int(sweeps // 5)) if settings.mc_move == "metropolis" else 0
-        mc = MonteCarlo(lattice, move=settings.mc_move, seed=settings.seed, tune_sweeps=tune)
+        mc = MonteCarlo(lattice, move=settings.mc_move, seed=settings.seed, tune_sweeps=tune, container=container)
         if state is not None:
             state["mc"] = mc
+            state["implantation"] = implantation
     total = round(sweeps * radii.size)
 
     def work(bar):
@@ -220,7 +232,8 @@ def homogeneous_start(radii, lo, hi, periodic, settings, progress=False, checkpo
     _with_bar(work, total, "random translations", progress, initial=mc.trial_moves)
     start = mc.packing
     stats = mc.stats()
-    record = {"n": start.n, "density": start.volume_fraction, "mc_move": settings.mc_move, "mc_sweeps": sweeps,
+    record = {"n": start.n, "density": volume_fraction(start, container),
+              "implantation": (state or {}).get("implantation"), "mc_move": settings.mc_move, "mc_sweeps": sweeps,
               "mc_acceptance": stats["acceptance"], "mc_step": stats["step"], "mc_trial_moves": stats["trial_moves"],
               "wall_time_s": time.perf_counter() - began}
     return start, record
@@ -247,7 +260,10 @@ def reconstruct(settings: ReconstructSettings, out_dir, progress=True, reference
         raise InputError("--engine yade needs a reference with spheres (a packing or an image), "
                          "not a histogram specification")
     lo, hi, periodic = simulation_box(reference, settings)
-    volume = float(np.prod(hi - lo))
+    container = reference.container
+    if settings.engine == "yade" and not container.is_box:
+        raise InputError(f"--engine yade anneals in the box only, not in a {container.kind} container")
+    volume = container.volume(lo, hi)
     radii = simulation_radii(reference, settings, volume, settings.seed)
     target_density = float(np.sum(4.0 / 3.0 * math.pi * radii**3) / volume)
     dense_radii = None
@@ -268,12 +284,13 @@ def reconstruct(settings: ReconstructSettings, out_dir, progress=True, reference
 
     if state["phase"] == "start":
         start, start_record = homogeneous_start(radii if dense_radii is None else dense_radii, lo, hi, periodic,
-                                                settings, progress, checkpointer, state)
-        counts = WindowCounts(start, reference.specs)
+                                                settings, progress, checkpointer, state, container)
+        counts = WindowCounts(start, reference.specs, mask=reference.mask)
         counts.set_reference(reference.targets, metric=settings.metric)
         control = window_control(counts)
         record = {"reference": reference.describe(), "box": {"lo": lo.tolist(), "hi": hi.tolist(),
                                                               "periodic": periodic.tolist()},
+                  "container": container.as_dict(),
                   "target_n": int(radii.size), "target_density": target_density, "start": start_record}
         start_record["distance"] = control.distance()
 
@@ -285,7 +302,7 @@ def reconstruct(settings: ReconstructSettings, out_dir, progress=True, reference
             record["deletion"] = {**deletion.stats(), "D_sim": settings.gap_from, "strict": settings.deletion_strict,
                                   "distance_history": deletion.distance.tolist(),
                                   "forced": np.flatnonzero(deletion.forced).tolist()}
-        run = Annealing(current, control, **options) if settings.engine == "embedded" else None
+        run = Annealing(current, control, container=container, **options) if settings.engine == "embedded" else None
         state = {"settings": state["settings"], "reference": reference, "phase": "anneal",
                  "start": start, "record": record, "current": current, "counts": counts}
         if dense_radii is not None:
@@ -309,9 +326,15 @@ def reconstruct(settings: ReconstructSettings, out_dir, progress=True, reference
         write_packing(final, out / "overlapping.txt")
         raise InputError(f"overlap check failed: {len(report.overlaps)} overlapping pairs, "
                          f"{len(report.wall_violations)} wall violations; packing kept in {out / 'overlapping.txt'}")
-    final_hists = local_number_histograms(final, reference.specs)
+    outside = container_violations(final, container)
+    if outside.size:
+        write_packing(final, out / "overlapping.txt")
+        raise InputError(f"containment check failed: {outside.size} spheres not wholly inside the "
+                         f"{container.describe()} container; packing kept in {out / 'overlapping.txt'}")
+    final_hists = local_number_histograms(final, reference.specs, mask=reference.mask)
     recount = histogram_distance(final_hists, reference.targets, metric=settings.metric)
-    record["final"] = {"n": final.n, "density": final.volume_fraction, "distance": recount,
+    record["final"] = {"n": final.n, "density": volume_fraction(final, container),
+                       "distance": recount, "container_check": {"container": container.as_dict(), "outside": 0},
                        "distance_incremental": stats["distance"],
                        "distance_drift": abs(stats["distance"] - recount), "overlap_check": report.as_dict()}
     record["wall_time_s"] = time.perf_counter() - began
@@ -320,9 +343,10 @@ def reconstruct(settings: ReconstructSettings, out_dir, progress=True, reference
 
     record["versions"] = versions(settings.engine)
 
-    write_packing(final, out / "packing.txt")
+    comments = [] if container.is_box else [f"container {container.describe()}"]
+    write_packing(final, out / "packing.txt", comments=comments)
     write_packing(final, out / "packing.vtu")
-    write_packing(start, out / "start.txt")
+    write_packing(start, out / "start.txt", comments=comments)
     write_histogram_spec(reference, out / "reference_histograms.json")
     if settings.report:
         from morphopack.workflows.pipelines.reconstruction_report import write_report
@@ -335,6 +359,13 @@ def reconstruct(settings: ReconstructSettings, out_dir, progress=True, reference
         handle.write("\n")
     checkpointer.clear()
     return record
+
+
+def volume_fraction(packing: Packing, container=None) -> float:
+    """Σ (4/3)·π·r³ over the volume of the container (default and box: the packing's box volume fraction)."""
+    if container is None or container.is_box:
+        return packing.volume_fraction
+    return float(np.sum(4.0 / 3.0 * math.pi * packing.radii**3) / container.volume(packing.lo, packing.hi))
 
 
 def warn_overlapping(reference: Reference) -> None:

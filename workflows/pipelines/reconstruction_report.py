@@ -14,12 +14,26 @@ Compares the reference, the homogeneous start and the simulated structure:
   the RMS difference to the reference's, RMS = √(mean_h (B_sim − B_ref)²) on
   the common lags 0 … h_max (dimensionless);
 * the volume fraction and the global Steinhardt Q6 (12 neighbours, freud);
+* the anisotropy of B itself: A_B = max over axis pairs (a, b) of
+  √(mean_h (B_a − B_b)²), the same for the reference and the simulation when
+  they are alike;
 * sections through the middle of the box, normal to z and to x, side by side
-  (reference | start | simulation), like Fig. 9;
+  (reference | start | simulation), like Fig. 9, with the container drawn;
+* the volume granulometry F(d) = Σ_{d_i ≤ d} V_i / Σ V_i of the spheres
+  (equivalent diameters d = 2r) of the simulation against the reference's,
+  with the largest gap ``max_d |F_sim − F_ref|`` (Kolmogorov–Smirnov
+  statistic on volume);
 * the distance along the run (deletions, then annealing trials).
 
+A specimen reference (a field of view and a container,
+:func:`workflows.reference.specimen_reference`) is measured the same way in
+the simulation: histograms of the windows wholly inside its mask, B(h) by
+minus-sampling in the mask (:class:`analysis.twopoint.MaskRegion`), volume
+fractions relative to the container.
+
 Files: ``report.md``, ``histograms_<shape>.png``, ``twopoint_B.png``,
-``slices.png``, ``distance.png``, ``metrics.json`` (all written atomically).
+``slices.png``, ``granulometry.png``, ``distance.png``, ``metrics.json`` (all
+written atomically).
 """
 
 from __future__ import annotations
@@ -34,6 +48,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.collections import PatchCollection  # noqa: E402
 from matplotlib.patches import Circle, Rectangle  # noqa: E402
+
+from morphopack.analysis.grain_shapes import volume_granulometry  # noqa: E402
 
 from morphopack.analysis.atomic import atomic_path, atomic_write  # noqa: E402
 from morphopack.analysis.histogram_distances import anisotropy, frequency_distance, spec_distance  # noqa: E402
@@ -105,26 +121,55 @@ def twopoint_metrics(reference, structures, settings):
     h_max = settings.hmax if settings.hmax is not None else 10.0 * radius
     dh = radius / 10.0
     curves = {}
+    mask = reference.mask
     if reference.packing is not None:
-        region = None
-        if not np.all(reference.packing.periodic):
+        region = mask
+        if region is None and not np.all(reference.packing.periodic):
             region = settings.twopoint_region
         curves["reference"] = two_point_functions(reference.packing, ("x", "y", "z"), h_max=h_max, dh=dh,
                                                   region=region)
     for name, packing in structures.items():
-        curves[name] = two_point_functions(packing, ("x", "y", "z"), h_max=h_max, dh=dh)
+        curves[name] = two_point_functions(packing, ("x", "y", "z"), h_max=h_max, dh=dh, region=mask)
     rms = {}
     if "reference" in curves:
         ref = curves["reference"]
         for name in structures:
             rms[name] = {d: float(np.sqrt(np.mean((curves[name].B[d] - ref.B[d]) ** 2))) for d in "xyz"}
             rms[name]["mean"] = float(np.mean([rms[name][d] for d in "xyz"]))
-    return curves, {"h_max": h_max, "dh": dh, "rms": rms,
+    return curves, {"h_max": h_max, "dh": dh, "rms": rms, "anisotropy": {k: b_anisotropy(v) for k, v in curves.items()},
                     "edge_correction": {k: v.edge_correction for k, v in curves.items()}}
 
 
+def b_anisotropy(tp) -> dict:
+    """{"x-y", "x-z", "y-z": √(mean_h (B_a − B_b)²), "max": their largest} of one structure (dimensionless)."""
+    out = {f"{a}-{b}": float(np.sqrt(np.mean((tp.B[a] - tp.B[b]) ** 2))) for a, b in (("x", "y"), ("x", "z"), ("y", "z"))}
+    out["max"] = max(out.values())
+    return out
+
+
+def granulometry_metrics(reference, structures) -> tuple:
+    """Volume granulometries {name: (d, F)} and {"ks": ``max |F_sim − F_ref|``, quantiles d10/d50/d90 by volume}."""
+    curves = {}
+    packings = dict(structures)
+    if reference.packing is not None:
+        packings = {"reference": reference.packing, **packings}
+    for name, p in packings.items():
+        curves[name] = volume_granulometry(4.0 / 3.0 * math.pi * p.radii**3)
+    out = {"quantiles": {}, "ks": {}}
+    for name, (d, F) in curves.items():
+        out["quantiles"][name] = {f"d{q}": float(np.interp(q / 100.0, F, d)) for q in (10, 50, 90)}
+    if "reference" in curves:
+        d_ref, F_ref = curves["reference"]
+        for name in structures:
+            d, F = curves[name]
+            grid = np.union1d(d, d_ref)
+            step = lambda x, y: np.concatenate([[0.0], y])[np.searchsorted(x, grid, side="right")]  # noqa: E731
+            out["ks"][name] = float(np.max(np.abs(step(d, F) - step(d_ref, F_ref))))
+    return curves, out
+
+
 def order_metrics(reference, structures):
-    """Global Q6 (12 neighbours) and volume fractions."""
+    """Global Q6 (12 neighbours) and volume fractions (relative to the container)."""
     from morphopack.analysis.order import steinhardt_q6
 
     out = {"Q6": {}, "density": {"reference": reference.density}}
@@ -137,8 +182,9 @@ def order_metrics(reference, structures):
         except Exception as error:  # freud may refuse tiny systems; report, do not fail the run
             out["Q6"][name] = None
             out.setdefault("notes", []).append(f"Q6 of {name}: {error}")
+    volume = reference.container.volume(reference.lo, reference.hi)
     for name, p in structures.items():
-        out["density"][name] = p.volume_fraction
+        out["density"][name] = float(np.sum(4.0 / 3.0 * math.pi * p.radii**3) / volume)
     return out
 
 
@@ -179,13 +225,22 @@ def twopoint_picture(out, curves, density):
     return "twopoint_B.png"
 
 
-def _section(ax, packing, axis, position, lo, hi, title):
+def _section(ax, packing, axis, position, lo, hi, title, container=None):
     centres, radii = slice_discs(packing, axis, position)
     others = [a for a in range(3) if a != axis]
     keep = np.all((centres >= lo[others] - radii[:, None]) & (centres <= hi[others] + radii[:, None]), axis=1)
     ax.add_collection(PatchCollection([Circle(c, r) for c, r in zip(centres[keep], radii[keep])],
                                       facecolor="#4a7ab7", edgecolor="#1d3557", linewidth=0.2))
     ax.add_patch(Rectangle(lo[others], *(hi[others] - lo[others]), fill=False, edgecolor="k", linewidth=0.8))
+    if container is not None and not container.is_box:
+        if axis == 2:
+            ax.add_patch(Circle((container.cx, container.cy), container.radius, fill=False, edgecolor="#c0392b",
+                                linewidth=0.8))
+        else:
+            centre = (container.cy, container.cx)[axis]
+            half = math.sqrt(max(container.radius**2 - (position - (container.cx, container.cy)[axis]) ** 2, 0.0))
+            ax.add_patch(Rectangle((centre - half, lo[2]), 2 * half, hi[2] - lo[2], fill=False,
+                                   edgecolor="#c0392b", linewidth=0.8))
     ax.set_xlim(lo[others[0]], hi[others[0]])
     ax.set_ylim(lo[others[1]], hi[others[1]])
     ax.set_aspect("equal")
@@ -205,9 +260,22 @@ def slices_picture(out, reference, structures):
     fig, axes = plt.subplots(2, len(packings), figsize=(4.0 * len(packings), 8.0), squeeze=False)
     for row, axis in enumerate((2, 0)):
         for col, (name, p) in enumerate(packings.items()):
-            _section(axes[row][col], p, axis, middle[axis], lo, hi, f"{name}: {'xyz'[axis]} = {middle[axis]:.3g}")
+            _section(axes[row][col], p, axis, middle[axis], lo, hi, f"{name}: {'xyz'[axis]} = {middle[axis]:.3g}",
+                     reference.container)
     _save(fig, out / "slices.png")
     return "slices.png"
+
+
+def granulometry_picture(out, curves):
+    """Volume granulometry F(d) of every structure (step curves)."""
+    fig, ax = plt.subplots(figsize=(6.0, 3.6))
+    for name, (d, F) in curves.items():
+        ax.step(d, F, where="post", color=COLOURS[name], linestyle=STYLES[name], label=name)
+    ax.set_xlabel("equivalent diameter d (length units)")
+    ax.set_ylabel("volume fraction of spheres with d_i ≤ d")
+    ax.legend(fontsize=8)
+    _save(fig, out / "granulometry.png")
+    return "granulometry.png"
 
 
 def distance_picture(out, record):
@@ -232,16 +300,19 @@ def distance_picture(out, record):
 def write_report(out, reference, start, final, record, settings) -> dict:
     """Write the report files into ``out``; return a short summary (also in ``metrics.json``)."""
     structures_p = {"start": start, "simulation": final}
-    hists = {name: local_number_histograms(p, reference.specs) for name, p in structures_p.items()}
+    hists = {name: local_number_histograms(p, reference.specs, mask=reference.mask) for name, p in structures_p.items()}
     metrics = {"histograms": histogram_metrics(reference, hists, settings.metric)}
     curves, metrics["two_point"] = twopoint_metrics(reference, structures_p, settings)
     metrics.update(order_metrics(reference, structures_p))
+    granulometry, metrics["granulometry"] = granulometry_metrics(reference, structures_p)
+    metrics["container"] = reference.container.as_dict()
     metrics["distance"] = {"start": record["start"]["distance"], "final": record["final"]["distance"]}
     if "deletion" in record:
         metrics["distance"]["after_deletion"] = record["deletion"]["distance"]
     files = histogram_pictures(out, reference, hists)
     files.append(twopoint_picture(out, curves, reference.density))
     files.append(slices_picture(out, reference, structures_p))
+    files.append(granulometry_picture(out, granulometry))
     files.append(distance_picture(out, record))
     metrics["files"] = files
     metrics = _clean(metrics)
@@ -251,6 +322,8 @@ def write_report(out, reference, start, final, record, settings) -> dict:
     with atomic_write(out / "report.md") as handle:
         handle.write(markdown(metrics, record, reference))
     return {"distance": metrics["distance"], "Q6": metrics["Q6"], "two_point_rms": metrics["two_point"]["rms"],
+            "two_point_anisotropy": {k: v["max"] for k, v in metrics["two_point"]["anisotropy"].items()},
+            "granulometry_ks": metrics["granulometry"]["ks"], "density": metrics["density"],
             "files": ["report.md", "metrics.json"] + files}
 
 
@@ -287,6 +360,13 @@ def markdown(metrics, record, reference) -> str:
     method = "gap generation (dense start, controlled deletion) + annealing" if "deletion" in record else "annealing"
     lines += [f"Method: {method}; histogram distance `{h['metric']}` summed over {len(reference.specs)} window "
               f"specs; seed {s['seed']}.", ""]
+    if not reference.container.is_box:
+        c = reference.container
+        lines += [f"Container: cylinder, axis ({c.cx:.4g}, {c.cy:.4g}) along z, radius {c.radius:.4g}, "
+                  f"z {reference.lo[2]:.4g} … {reference.hi[2]:.4g}; every sphere wholly inside (checked "
+                  f"independently); implantation: {record['start'].get('implantation')}. Windows wholly inside "
+                  f"the mask ({reference.describe()['mask_voxels']} voxels); volume fractions relative to the "
+                  "container (the reference's to its mask).", ""]
     lines += ["| | reference | start | simulation |", "|---|---|---|---|",
               f"| spheres | {reference.n} | {record['start']['n']} | {record['final']['n']} |",
               f"| volume fraction | {_f(metrics['density']['reference'])} | {_f(metrics['density']['start'])} | "
@@ -335,7 +415,20 @@ def markdown(metrics, record, reference) -> str:
             lines.append(f"| {name} | {_f(r['x'], 3)} | {_f(r['y'], 3)} | {_f(r['z'], 3)} | {_f(r['mean'], 3)} |")
     else:
         lines.append("(no reference spheres: histogram specification only)")
-    lines += ["", "![B(h)](twopoint_B.png)", "", "## Sections", "", "![sections](slices.png)", "",
+    an = tp["anisotropy"]
+    lines += ["", "Anisotropy of B, √(mean_h (B_a − B_b)²):", "", "| structure | x-y | x-z | y-z | max |",
+              "|---|---|---|---|---|"]
+    for name, r in an.items():
+        lines.append(f"| {name} | {_f(r['x-y'], 3)} | {_f(r['x-z'], 3)} | {_f(r['y-z'], 3)} | {_f(r['max'], 3)} |")
+    lines += ["", "![B(h)](twopoint_B.png)", ""]
+    g = metrics["granulometry"]
+    lines += ["", "## Granulometry", "", "Volume quantiles of the equivalent diameter (length units) and the largest "
+              "gap between the volume granulometries (KS on volume):", "",
+              "| structure | d10 | d50 | d90 | KS to reference |", "|---|---|---|---|---|"]
+    for name, q in g["quantiles"].items():
+        lines.append(f"| {name} | {_f(q['d10'])} | {_f(q['d50'])} | {_f(q['d90'])} | {_f(g['ks'].get(name), 3)} |")
+    lines += ["", "![granulometry](granulometry.png)", ""]
+    lines += ["## Sections", "", "![sections](slices.png)", "",
               "## Distance along the run", "", "![distance](distance.png)", ""]
     for note in diagnosis(metrics, record) + metrics.get("notes", []):
         lines.append(f"Note: {note}")

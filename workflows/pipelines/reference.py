@@ -12,6 +12,15 @@ density and the granulometry (radius sample).
   those of the domain.
 * **3D image** (:func:`workflows.image2spheres.load_image_or_packing`):
   segmented into grains (centres and equivalent radii), then as a packing.
+* **3D image of a specimen** (a ``mask`` or a ``phase`` in the segmentation
+  options, :func:`specimen_reference`): the grains inside the field of view
+  (cut ones included), histograms of the windows wholly inside the mask,
+  density Σ (4/3)πr³ / mask volume (the aggregate fraction), and the
+  *container* of the reconstruction (:mod:`packing.container`): the cylinder
+  of the mask (``auto``: the fitted field of view less its margin;
+  ``cylinder:CX,CY,R[,Z0,Z1]``: that one; a mask file: the largest z-axis
+  cylinder about its mean slice centroid that stays in it), in length
+  units, with the box: the image's x, y extent and the cylinder's z ends.
 * **JSON histogram specification** (``*.json``, :data:`FORMAT`; written by
   :func:`write_histogram_spec`, e.g. ``reference_histograms.json`` of every
   reconstruction): target histograms, box, count, density and radii.
@@ -38,7 +47,10 @@ from pathlib import Path
 import numpy as np
 
 from morphopack.analysis.atomic import atomic_write
+from morphopack.analysis.granulometry import grains_to_packing, measure_grains
 from morphopack.analysis.histograms import HistogramSet, WindowSpec, local_number_histograms, make_domain, window_specs
+from morphopack.analysis.masks import Cylinder, fit_cylinder, mask_for, parse_mask
+from morphopack.packing.container import Container
 from morphopack.packing.errors import InputError
 from morphopack.packing.model import Packing
 from morphopack.packing.polydisperse import draw_radii
@@ -117,6 +129,13 @@ class Reference:
         The reference spheres (None for a histogram specification).
     region : tuple or None
         (x0, y0, z0, x1, y1, z1) when the histograms were taken in a region.
+    info : dict
+        JSON-ready extras (segmentation record of a specimen, aggregates).
+    mask : VoxelImage or None
+        Field of view of a specimen (bool, the packing's coordinates): the
+        histograms are those of the windows wholly inside it.
+    container : Container
+        Where the reconstructed spheres must lie wholly (default: the box).
     """
 
     source: str
@@ -132,9 +151,14 @@ class Reference:
     packing: Packing | None = None
     region: tuple | None = None
     info: dict = field(default_factory=dict)
+    mask: object = None
+    container: Container = field(default_factory=Container)
 
     @property
     def volume(self) -> float:
+        """Volume of the domain: the mask's for a specimen, else the box's (length units cubed)."""
+        if self.mask is not None:
+            return float(np.count_nonzero(self.mask.data) * np.prod(self.mask.voxel_size))
         return float(np.prod(self.hi - self.lo))
 
     def describe(self) -> dict:
@@ -145,7 +169,9 @@ class Reference:
             "region": None if self.region is None else list(self.region),
             "radius_mean": float(self.radii.mean()), "radius_min": float(self.radii.min()),
             "radius_max": float(self.radii.max()),
-            "windows": [f"{s.label}@{s.step:g}:{s.orientation}" for s in self.specs], **self.info,
+            "windows": [f"{s.label}@{s.step:g}:{s.orientation}" for s in self.specs],
+            "container": self.container.as_dict(),
+            "mask_voxels": None if self.mask is None else int(np.count_nonzero(self.mask.data)), **self.info,
         }
 
 
@@ -199,9 +225,109 @@ def load_reference(path, windows=None, region=None, structure=None) -> Reference
     if not path.exists():
         raise InputError(f"{path}: no such reference file")
     structure = StructureInput() if structure is None else structure
+    seg = structure.segmentation
+    if structure.is_image(path) and (seg.mask is not None or seg.phase is not None):
+        if region is not None:
+            raise InputError(f"{path}: a specimen reference is taken in its mask; --region does not apply")
+        return specimen_reference(path, windows, structure)
     packing = structure.load(path)
     kind = "image" if structure.is_image(path) else "packing"
     return packing_reference(packing, windows, region, str(path), kind)
+
+
+# ---------------------------------------------------------------- specimen (image with a field of view)
+def mask_cylinder(image, spec, margin) -> Cylinder:
+    """The z-axis cylinder of a mask option (voxel units; module docstring)."""
+    parsed = parse_mask(spec)
+    if isinstance(parsed, Cylinder):
+        return parsed
+    if parsed == "auto":
+        return fit_cylinder(image.data).shrunk(margin)
+    return inscribed_cylinder(mask_for(image, parsed))
+
+
+def inscribed_cylinder(mask) -> Cylinder:
+    """The largest z-axis cylinder about the mean centroid of the nonempty slices whose voxel centres stay in ``mask``.
+
+    Radius: the distance from the axis to the nearest voxel centre outside
+    the mask, among the slices from the first to the last nonempty one, less
+    half a voxel; ends: the faces of those slices (voxel units).
+    """
+    mask = np.asarray(mask, bool)
+    slices = np.flatnonzero(mask.any(axis=(1, 2)))
+    k0, k1 = int(slices[0]), int(slices[-1])
+    part = mask[k0:k1 + 1]
+    k, j, i = np.nonzero(part)
+    cx, cy = float(np.mean(i)) + 0.5, float(np.mean(j)) + 0.5
+    _, jo, io = np.nonzero(~part)
+    if io.size == 0:
+        radius = min(cx, cy, mask.shape[2] - cx, mask.shape[1] - cy)
+    else:
+        radius = float(np.sqrt(np.min((io + 0.5 - cx) ** 2 + (jo + 0.5 - cy) ** 2))) - 0.5
+    if radius <= 0:
+        raise InputError("the mask holds no z-axis cylinder about its centroid: give cylinder:CX,CY,R")
+    return Cylinder(cx, cy, radius, float(k0), float(k1 + 1))
+
+
+def specimen_container(image, cylinder: Cylinder):
+    """(Container, lo, hi) in length units: the cylinder, the image's x, y extent and the cylinder's z ends."""
+    v, o = image.voxel_size, image.origin
+    if not math.isclose(float(v[0]), float(v[1]), rel_tol=1e-12):
+        raise InputError(f"a cylinder container needs equal voxel sizes in x and y, got {v[:2].tolist()}")
+    lo, hi = image.lo.copy(), image.hi.copy()
+    if cylinder.z0 is not None:
+        lo[2] = max(lo[2], o[2] + cylinder.z0 * v[2])
+    if cylinder.z1 is not None:
+        hi[2] = min(hi[2], o[2] + cylinder.z1 * v[2])
+    container = Container.cylinder(o[0] + cylinder.cx * v[0], o[1] + cylinder.cy * v[0], cylinder.r * v[0])
+    container.check_box(lo, hi, (False, False, False))
+    if not hi[2] > lo[2]:
+        raise InputError(f"the field of view {cylinder.describe()} has no height inside the image")
+    return container, lo, hi
+
+
+def specimen_reference(path, windows=None, structure=None) -> Reference:
+    """Reference from the image of a specimen with a field of view (module docstring).
+
+    ``structure`` gives the reading and segmentation options (its mask
+    defaults to ``auto``). The spheres are the grains (cut ones included, as
+    segmented); the histograms those of the windows wholly inside the mask.
+    """
+    structure = StructureInput() if structure is None else structure
+    image = structure.image.read(path)
+    segmentation, fov = structure.segmentation.segment_field(image)
+    grains = fov.apply(measure_grains(segmentation, image))
+    packing = grains_to_packing(grains, include_border=True)
+    if packing.n == 0:
+        raise InputError(f"{path}: no grain in the field of view")
+    cylinder = mask_cylinder(image, structure.segmentation.mask or "auto", structure.segmentation.mask_margin)
+    container, lo, hi = specimen_container(image, cylinder)
+    info = {"specimen": {**fov.record, "cylinder_voxels": cylinder.as_dict(), "grains": int(grains.n),
+                         "cut_grains_kept": int(np.count_nonzero(grains.border))}}
+    return masked_reference(packing, image.with_data(fov.mask), container, lo, hi, windows, str(path), "image", info)
+
+
+def masked_reference(packing: Packing, mask, container: Container, lo, hi, windows=None, source="packing",
+                     kind="packing", info=None) -> Reference:
+    """Reference from spheres observed in ``mask`` (a bool VoxelImage in their coordinates), to be rebuilt in ``container``.
+
+    Every sphere counts (n, radii); density Σ (4/3)πr³ / mask volume;
+    histograms of the windows wholly inside the mask; the simulation box is
+    [lo, hi] with no periodic axis.
+    """
+    radii = packing.radii
+    volume = float(np.count_nonzero(mask.data) * np.prod(mask.voxel_size))
+    density = float(np.sum(4.0 / 3.0 * math.pi * radii**3) / volume)
+    specs = window_specs(windows or default_windows(radii.mean()), ("x", "y", "z"))
+    hists = local_number_histograms(packing, specs, mask=mask)
+    for h in hists:
+        if h.windows == 0:
+            raise InputError(f"{source}: window {h.spec.label} ({h.spec.orientation}) does not fit in the mask")
+    lo = np.asarray(lo, float).copy()
+    hi = np.asarray(hi, float).copy()
+    container.check_box(lo, hi, (False, False, False))
+    return Reference(str(source), kind, as_targets(hists), specs, lo, hi, np.zeros(3, bool), packing.n, density,
+                     radii.copy(), packing, None, dict(info or {}), mask, container)
 
 
 # ---------------------------------------------------------------- JSON specification
