@@ -13,6 +13,7 @@ from morphopack.workflows.cli.arguments import settings_from_args as settings_fr
 from morphopack.workflows.pipelines.options import field_names, from_dict, from_mapping
 from morphopack.workflows.pipelines.reconstruct import (BOXES, ENGINES, MC_MOVES, RADII, ReconstructSettings,
                                                         aggregate_reference, reconstruct)
+from morphopack.workflows.pipelines.reconstruction_start import LATTICE_LIMIT, STARTS
 from morphopack.workflows.runtime import checkpoint
 from morphopack.workflows.runtime.datasets import expand_datasets
 from morphopack.workflows.runtime.guards import check_reference
@@ -27,7 +28,8 @@ def add_arguments(parser) -> None:
     """Options of ``morphopack reconstruct`` (lengths in the reference's units)."""
     parser.add_argument("--reference", default=None,
                         help="reference: packing file (.txt .npz .vtu .data .dump .csv), 3D image (.tif, folder, "
-                        ".raw, .npy, .vti; segmented into grains) or histogram specification (.json)")
+                        ".raw, .npy, .vti; segmented into grains), histogram specification (.json), or FINNEY (the "
+                        "bundled Finney packing)")
     parser.add_argument("-o", "--output", type=Path, default=None,
                         help="output folder: packing.txt, packing.vtu, start.txt, run.json, report.md, PNGs, "
                         "metrics.json, reference_histograms.json (--reference and -o are required unless --resume)")
@@ -36,9 +38,10 @@ def add_arguments(parser) -> None:
     g.add_argument("--windows", default=DEFAULTS.windows, metavar="SPEC",
                    help="window shapes and grid steps AxBxC@S,...; each in orientations x, y, z "
                    "(default 4Rx4Rx8R@2R,4Rx4Rx16R@2R, R the mean radius)")
-    g.add_argument("--region", default=None, metavar="X0,Y0,Z0,X1,Y1,Z1",
+    g.add_argument("--region", default=None, metavar="X0,Y0,Z0,X1,Y1,Z1|ball",
                    help="use only this box of the reference (windows fully inside, no wrapping), e.g. the interior "
-                   "of measured data; it becomes the simulation box")
+                   "of measured data; it becomes the simulation box. ball: the ball the data fill (fitted; windows "
+                   "wholly inside it); the simulation box is then a periodic cube of the ball's volume")
     g.add_argument("--box", default=DEFAULTS.box, choices=BOXES,
                    help="simulation box: the reference box (or region) with its periodicity, or the same box "
                    "periodic on every axis")
@@ -54,6 +57,13 @@ def add_arguments(parser) -> None:
     g.add_argument("--metric", default=DEFAULTS.metric, choices=METRICS,
                    help="histogram distance, summed over shapes and orientations (emd: earth mover's)")
     g = parser.add_argument_group("start and gap generation")
+    g.add_argument("--start", default=DEFAULTS.start, choices=STARTS,
+                   help=f"start: lattice + random translations, a random packing of the jamming generator at the "
+                   f"start density, or auto: jam above p = {LATTICE_LIMIT:g} (where translations from a lattice "
+                   f"keep the crystal), else lattice")
+    g.add_argument("--noise-floor", action="store_true",
+                   help="also measure the noise floor: the histogram distance of an independent start (seed + 1) "
+                   "to the reference (run.json and report.md, goals)")
     g.add_argument("--mc-sweeps", type=float, default=DEFAULTS.mc_sweeps,
                    help="random translations after the lattice implantation (sweeps of N trial moves; 1000 melt "
                    "the lattice up to p = 0.46)")
@@ -88,7 +98,9 @@ def add_arguments(parser) -> None:
 def settings_from_args(args) -> ReconstructSettings:
     """ReconstructSettings from parsed arguments."""
     region = None
-    if args.region is not None:
+    if args.region == "ball":
+        region = "ball"
+    elif args.region is not None:
         try:
             region = [float(v) for v in args.region.split(",")]
         except ValueError:

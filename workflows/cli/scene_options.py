@@ -71,7 +71,7 @@ def _tables(value):
 LIST_KEYS = {("measure", "directions"): _strings, ("image2spheres", "raw_shape"): _numbers(3, integers=True),
              ("voxelize", "levels"): _numbers(2), ("study", "densities"): _numbers(text=True),
              ("study", "move"): _strings, ("study", "moves"): _strings, ("histograms", "orientations"): _strings,
-             ("reconstruct", "region"): _numbers(6, none=True), ("reconstruct", "runs"): _tables,
+             ("reconstruct", "region"): _numbers(6, text=True, none=True), ("reconstruct", "runs"): _tables,
              ("reconstruct", "aggregates"): lambda v: None if isinstance(v, dict) else f"expected a table, got {v!r}"}
 SMALL_STEPS = {
     "verify": {"packing": "str"},

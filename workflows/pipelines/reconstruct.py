@@ -12,7 +12,12 @@ hard-sphere structure whose local-number histograms match the reference's:
    a specimen's spheres go wholly inside its container (the cylinder of its
    field of view, :mod:`packing.container`), where every later move stays;
 2. **random translations** (:class:`packing.montecarlo.MonteCarlo`,
-   ``--mc-sweeps``) to remove the order: the homogeneous *start*;
+   ``--mc-sweeps``) to remove the order: the homogeneous *start*; a
+   reference denser than translations from a lattice can randomise (p > 0.48,
+   ``--start auto``) starts instead from a random packing of the jamming
+   generator at its density (``--start jam``,
+   :mod:`workflows.pipelines.reconstruction_start`), and ``--region ball``
+   measures measured data in their ball (:mod:`workflows.pipelines.dense_reference`);
 3. with ``--gap-from``: **controlled deletion** down to the reference count
    (:func:`packing.gaps.controlled_deletion`);
 4. **annealing translations** under histogram control
@@ -46,7 +51,7 @@ import json
 import math
 import sys
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -71,6 +76,10 @@ from morphopack.workflows.engines.yade import run_yade_script
 from morphopack.workflows.runtime.package_data import YADE_SCRIPTS
 from morphopack.workflows.pipelines.options import StructureInput
 from morphopack.workflows.pipelines.reference import Reference, load_reference, packing_reference, write_histogram_spec
+from morphopack.workflows.pipelines.dense_reference import BALL, load_ball_reference, reference_path
+from morphopack.workflows.pipelines.reconstruction_goals import noise_floor, report_settings, write_goals
+from morphopack.workflows.pipelines.reconstruction_start import (STARTS, choose_start, jam_range, jammed_start,
+                                                                 start_density)
 from morphopack.workflows.pipelines.window_control import window_control
 
 BOXES = ("reference", "periodic")
@@ -86,7 +95,7 @@ class ReconstructSettings:
 
     reference: str
     windows: str | None = None
-    region: list | None = None
+    region: list | str | None = None
     box: str = "reference"
     density: float | None = None
     n: int | None = None
@@ -102,6 +111,8 @@ class ReconstructSettings:
     deletion_strict: bool = True
     mc_sweeps: float = 1000.0
     mc_move: str = "metropolis"
+    start: str = "auto"
+    noise_floor: bool = False
     seed: int = 0
     engine: str = "embedded"
     steps_per_call: int | None = None
@@ -116,6 +127,7 @@ class ReconstructSettings:
         _choice("radii", self.radii, RADII)
         _choice("metric", self.metric, METRICS)
         _choice("mc-move", self.mc_move, MC_MOVES)
+        _choice("start", self.start, STARTS)
         _choice("engine", self.engine, ENGINES)
         _choice("twopoint-region", self.twopoint_region, ("box", "ball"))
         if self.density is not None and not (0.0 < self.density < 1.0):
@@ -136,8 +148,10 @@ class ReconstructSettings:
             raise InputError(f"--mc-sweeps must be a finite number >= 0, got {self.mc_sweeps!r}")
         if not (isinstance(self.seed, int) and self.seed >= 0):
             raise InputError(f"--seed must be a non-negative integer, got {self.seed!r}")
-        if self.region is not None and len(self.region) != 6:
-            raise InputError(f"--region needs 6 numbers x0,y0,z0,x1,y1,z1, got {self.region!r}")
+        if self.region is not None and self.region != BALL and (isinstance(self.region, str) or len(self.region) != 6):
+            raise InputError(f"--region needs 6 numbers x0,y0,z0,x1,y1,z1 or {BALL!r}, got {self.region!r}")
+        if self.region == BALL and self.engine == "yade":
+            raise InputError("--region ball: the YADE engine measures histograms in a box; use --engine embedded")
 
 
 # ---------------------------------------------------------------------- the pipeline
@@ -253,7 +267,10 @@ def reconstruct(settings: ReconstructSettings, out_dir, progress=True, reference
     if reference is None and resume is not None:
         reference = resume["reference"]
     if reference is None:
-        reference = load_reference(settings.reference, settings.windows, settings.region, settings.structure)
+        reference = (load_ball_reference(settings.reference, settings.windows, settings.structure)
+                     if settings.region == BALL else
+                     load_reference(reference_path(settings.reference), settings.windows, settings.region,
+                                    settings.structure))
     if resume is None:
         warn_overlapping(reference)
     if settings.engine == "yade" and reference.packing is None:
@@ -283,8 +300,16 @@ def reconstruct(settings: ReconstructSettings, out_dir, progress=True, reference
                    epsilon=settings.epsilon, seed=settings.seed)
 
     if state["phase"] == "start":
-        start, start_record = homogeneous_start(radii if dense_radii is None else dense_radii, lo, hi, periodic,
-                                                settings, progress, checkpointer, state, container)
+        start_radii = radii if dense_radii is None else dense_radii
+        choice = choose_start(settings.start, start_density(start_radii, volume))
+        if choice.used == "jam":
+            start, start_record = jammed_start(start_radii, lo, hi, periodic, choice.density, settings.seed)
+            if settings.d0 is None:
+                options["d0"] = jam_range(start)
+        else:
+            start, start_record = homogeneous_start(start_radii, lo, hi, periodic,
+                                                    settings, progress, checkpointer, state, container)
+        start_record["choice"] = choice.describe()
         counts = WindowCounts(start, reference.specs, mask=reference.mask)
         counts.set_reference(reference.targets, metric=settings.metric)
         control = window_control(counts)
@@ -293,6 +318,12 @@ def reconstruct(settings: ReconstructSettings, out_dir, progress=True, reference
                   "container": container.as_dict(),
                   "target_n": int(radii.size), "target_density": target_density, "start": start_record}
         start_record["distance"] = control.distance()
+        if settings.noise_floor:
+            twin = (jammed_start(start_radii, lo, hi, periodic, choice.density, settings.seed + 1)[0]
+                    if choice.used == "jam" else
+                    homogeneous_start(start_radii, lo, hi, periodic, replace(settings, seed=settings.seed + 1))[0])
+            record["noise_floor"] = {"distance": noise_floor(reference, twin, settings.metric),
+                                     "seed": settings.seed + 1, "start": choice.used}
 
         current = start
         if dense_radii is not None:
@@ -351,7 +382,8 @@ def reconstruct(settings: ReconstructSettings, out_dir, progress=True, reference
     if settings.report:
         from morphopack.workflows.pipelines.reconstruction_report import write_report
 
-        record["report"] = write_report(out, reference, start, final, record, settings)
+        record["report"] = write_report(out, reference, start, final, record, report_settings(settings))
+        record["goals"] = write_goals(out, reference, final, record, report_settings(settings))
     if checkpointer.saves or resume is not None:
         record["checkpoints"] = {"saved": checkpointer.saves, "resumed": resume is not None}
     with atomic_write(out / "run.json") as handle:
