@@ -3,7 +3,8 @@
 Cases come from :func:`morphopack.workflows.runtime.adversarial.command_lines`
 (each command's valid base line plus options of every kind with extreme
 values, odd paths and free text); each runs in-process in a fresh folder of
-inputs. MORPHOPACK_FUZZ_EXAMPLES raises the number of examples (the larger
+inputs; ``compact`` and ``study`` through their real checks up to the launch of
+the engine or study (``check_command``). MORPHOPACK_FUZZ_EXAMPLES raises the number of examples (the larger
 campaign is ``benchmarks/adversarial.py``).
 """
 
@@ -43,8 +44,7 @@ def test_the_base_lines_are_valid():
         with tempfile.TemporaryDirectory(prefix="fuzz-") as folder:
             make_inputs(folder)
             outcome = run_case(argv, folder, limit=LIMIT)
-        expected = 2 if name in ("compact", "study convergence", "study pressure") else 0  # engines stubbed
-        assert outcome.kind == "clean" and outcome.status == expected, (name, outcome)
+        assert outcome.kind == "clean" and outcome.status == 0, (name, outcome)
 
 
 def test_classify_finds_what_is_wrong():
@@ -54,3 +54,12 @@ def test_classify_finds_what_is_wrong():
     assert classify(argv, 2, ["morphopack: error: a"], "", {}, {"out": None}).kind == "partial"
     assert classify(argv, 0, [], "", {}, {"out/.x.abc.tmp.txt": b""}).kind == "partial"
     assert classify(argv, 0, ["morphopack: warning: w"], "", {}, {"out": None}).kind == "clean"
+
+
+def test_engine_commands_are_checked_by_their_own_validation(tmp_path):
+    """check_command runs what compact and study check before they launch: a bad value is refused there."""
+    make_inputs(tmp_path)
+    bad = {"compact": ["--friction", "-1"], "study convergence": ["--cells", "0"], "study pressure": ["--move", "x"]}
+    for name, extra in bad.items():
+        outcome = run_case(BASE[name] + extra, tmp_path, limit=LIMIT)
+        assert outcome.kind == "clean" and outcome.status == 2 and len(outcome.stderr) == 1, (name, outcome)

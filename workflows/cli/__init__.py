@@ -20,7 +20,7 @@ from morphopack.packing.errors import InputError
 from morphopack.workflows.runtime.checkpoint import is_checkpoint_name
 from morphopack.workflows.runtime.interrupts import is_interrupt, signal_name, terminate_as_interrupt
 from morphopack.workflows.runtime.outputs import ANY, FILE, check_distinct
-from morphopack.workflows.runtime.transaction import output_transaction
+from morphopack.workflows.runtime.transaction import check_outputs, output_transaction
 
 from morphopack.workflows.cli import (compact, convert, generate, image2spheres, measure, reconstruct, scene, study,
                                       verify, voxelize)
@@ -79,18 +79,46 @@ def main(argv=None) -> int:
     a command that fails leaves them as they were.
     """
     args = build_parser().parse_args(argv)
-    folders, files, caches, inputs = [], [], [], []
+    folders, caches = [], []
     try:
         with terminate_as_interrupt(), warnings.catch_warnings():
             warnings.showwarning = _one_line_warning
-            folders, files, caches, inputs = command_outputs(args)
-            check_distinct([("-o", f) for f in folders + [c for c, _ in caches]] + [(o, p) for o, p, _ in files],
-                           inputs)
+            folders, files, caches = distinct_outputs(args)
             with output_transaction(folders, [(p, kind) for _, p, kind in files], caches=caches,
                                     command=" ".join(["morphopack", *(sys.argv[1:] if argv is None else argv)])):
                 return int(args.handler(args) or 0)
     except BaseException as error:  # noqa: BLE001 - every ending gets one line and a defined status
         return _report(error, args, folders + [c for c, _ in caches])
+
+
+def distinct_outputs(args):
+    """(folders, files, caches) of :func:`command_outputs`, refused if two are one or one is an input."""
+    folders, files, caches, inputs = command_outputs(args)
+    check_distinct([("-o", f) for f in folders + [c for c, _ in caches]] + [(o, p) for o, p, _ in files], inputs)
+    return folders, files, caches
+
+
+def check_command(argv) -> int:
+    """Run the checks of a command that starts a DEM engine or a study, and stop before it starts.
+
+    For ``compact`` and ``study``: ``argv`` is parsed, its outputs checked
+    (:func:`~morphopack.workflows.runtime.transaction.check_outputs`) and its
+    settings validated by the very function the command calls before it
+    launches anything (``check(args)`` of its module); nothing is written.
+    Returns 0 when the command would start, else the status and one line of
+    :func:`main`. Used by the fuzz tests, which cannot afford an engine run
+    per case.
+    """
+    args = build_parser().parse_args(argv)
+    try:
+        with warnings.catch_warnings():
+            warnings.showwarning = _one_line_warning
+            folders, files, caches = distinct_outputs(args)
+            check_outputs(folders, [(p, kind) for _, p, kind in files], caches)
+            COMMANDS[args.command].check(args)
+            return 0
+    except BaseException as error:  # noqa: BLE001 - as main
+        return _report(error, args, [])
 
 
 #: errno values of a write that fails for a reason outside the program: a user error, not a bug.

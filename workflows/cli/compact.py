@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from morphopack.workflows.cli.arguments import settings_from_args as settings_from
-from morphopack.workflows.pipelines.compact import DEFAULT_STRESS, ENGINES, CompactSettings, compact
+from morphopack.workflows.pipelines.compact import DEFAULT_STRESS, ENGINES, CompactSettings, compact, prepare
 
 HELP = ("DEM compaction (LIGGGHTS or YADE): pour N spheres and press them with a piston, or compress a periodic "
         "packing isotropically, to a stress or a density; writes packing, history (CSV, PNG) and run.json.")
@@ -91,6 +91,13 @@ def scene_step(options, out, progress):
     record = compact(scene_settings(options, out), Path(out) / "compact")
     return (f"{record['engine']}: bulk density {record['final_density']:.4f}, coordination "
             f"{record['coordination'] or 0:.2f}, {record['steps']} steps -> {Path(out) / 'compact'}")
+
+
+def check(args) -> CompactSettings:
+    """The settings of a command line, checked as the command checks them before the engine starts."""
+    settings = settings_from(CompactSettings, args)
+    prepare(settings)
+    return settings
 
 
 def run(args) -> int:

@@ -11,7 +11,7 @@ from morphopack.workflows.cli.arguments import settings_from_args as settings_fr
 from morphopack.workflows.studies import verdict as definition
 from morphopack.workflows.studies.convergence import (CONVERGENCE_DESCRIPTION, REUSABLE, SETTINGS_FILE,
                                                       ConvergenceStudySettings, read_json, run_convergence_study)
-from morphopack.workflows.studies.pressure import PressureSettings, pressure_study
+from morphopack.workflows.studies.pressure import PressureSettings, pressure_checks, pressure_study
 from morphopack.workflows.studies.tables import parse_densities
 
 HELP = ("Studies: convergence of FCC -> Monte Carlo to the disordered state (paper's Fig. 3); pressure vs "
@@ -51,12 +51,12 @@ def add_arguments(parser) -> None:
     conv.add_argument("--no-progress", action="store_true", help="no progress bars on stderr")
     conv.add_argument("-o", "--output", type=Path, default=None, help="output folder (required unless --resume)")
     add_checkpoint_arguments(conv, "each run (runs/<run>.checkpoint.npz); finished runs are reused anyway")
-    conv.set_defaults(study_handler=_run_convergence)
+    conv.set_defaults(study_handler=_run_convergence, study_check=_check_convergence)
 
     pres = sub.add_parser("pressure", help="Z = 1 + 4 p g(2R+) from the embedded engine vs Carnahan-Starling",
                           formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     add_pressure_arguments(pres)
-    pres.set_defaults(study_handler=run_pressure)
+    pres.set_defaults(study_handler=run_pressure, study_check=_check_pressure)
 
 
 def settings_from_args(args) -> ConvergenceStudySettings:
@@ -70,7 +70,8 @@ def settings_from_args(args) -> ConvergenceStudySettings:
     )
 
 
-def _run_convergence(args) -> int:
+def _check_convergence(args) -> ConvergenceStudySettings:
+    """The study's settings (from the command line, or those of --resume DIR), validated before anything runs."""
     if args.resume is not None:
         saved = read_json(Path(args.resume) / SETTINGS_FILE)
         if not isinstance(saved, dict):
@@ -84,6 +85,12 @@ def _run_convergence(args) -> int:
         raise InputError("the following arguments are required: -o/--output (or --resume DIR)")
     else:
         settings = settings_from_args(args)
+    settings.validate()
+    return settings
+
+
+def _run_convergence(args) -> int:
+    settings = _check_convergence(args)
     run_convergence_study(settings, args.output, progress=not args.no_progress, scheduler=args.scheduler)
     print((Path(args.output) / "summary.md").read_text(encoding="utf-8"))
     return 0
@@ -149,10 +156,22 @@ def add_pressure_arguments(parser) -> None:
     parser.add_argument("-o", "--output", required=True, type=Path, help="output folder: pressure.csv, pressure.md")
 
 
+def _pressure_inputs(args):
+    return (parse_densities(args.densities), [m.strip() for m in args.move.split(",") if m.strip()],
+            settings_from(PressureSettings, args))
+
+
+def _check_pressure(args) -> list:
+    """The checks of ``morphopack study pressure``, validated before anything runs."""
+    return pressure_checks(*_pressure_inputs(args))
+
+
 def run_pressure(args) -> int:
     """Command-line handler of ``morphopack study pressure``."""
-    settings = settings_from(PressureSettings, args)
-    moves = [m.strip() for m in args.move.split(",") if m.strip()]
-    print(pressure_study(parse_densities(args.densities), moves, settings, args.output, jobs=args.jobs,
-                         scheduler=args.scheduler))
+    print(pressure_study(*_pressure_inputs(args), args.output, jobs=args.jobs, scheduler=args.scheduler))
     return 0
+
+
+def check(args):
+    """What the chosen study checks before it runs anything (its settings), for tests of the command line."""
+    return args.study_check(args)

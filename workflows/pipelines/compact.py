@@ -467,14 +467,19 @@ def write_history(history: dict, csv_path, png_path) -> None:
     plt.close(fig)
 
 
-def compact(settings: CompactSettings, out_dir) -> dict:
-    """Run one compaction and write its outputs into ``out_dir``; return the run record.
+def prepare(settings: CompactSettings) -> tuple[Packing | None, dict | None]:
+    """Everything :func:`compact` checks before it writes anything or starts the engine.
+
+    Returns ``(start, resolution)``: the ``--packing`` read and made
+    overlap-free (None for ``--pour``) and the record of ``--resolve-overlaps``.
 
     Raises
     ------
     InputError
-        Bad settings or input packing (nothing written), or a failed run
-        (only ``out_dir/<engine>.failed/`` written, with the engine's log).
+        Bad or inconsistent settings, an unreadable or empty packing,
+        overlapping spheres (without ``--resolve-overlaps``), settings the
+        engine would refuse (:func:`check_engine_limits`), a missing
+        ``liggghts``/``yade``/``mpirun``.
     """
     settings.validate()
     start = read_packing(settings.packing) if settings.packing is not None else None
@@ -486,9 +491,23 @@ def compact(settings: CompactSettings, out_dir) -> dict:
     if start is not None:
         start, resolution = hard_spheres(start, settings.packing, settings.resolve_overlaps, settings.seed)
     check_engine_limits(settings, float(start.radii.min()) if start is not None else settings.radius)
-    find_binary(settings.engine)  # before anything is written
+    find_binary(settings.engine)
     if settings.engine == "liggghts" and settings.np > 1:
         find_binary("mpirun", needed_for=f"--np {settings.np}")
+    return start, resolution
+
+
+def compact(settings: CompactSettings, out_dir) -> dict:
+    """Run one compaction and write its outputs into ``out_dir``; return the run record.
+
+    Raises
+    ------
+    InputError
+        Bad settings or input packing (nothing written: :func:`prepare`), or
+        a failed run (only ``out_dir/<engine>.failed/`` written, with the
+        engine's log).
+    """
+    start, resolution = prepare(settings)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     work = Path(tempfile.mkdtemp(prefix=f".{settings.engine}-", dir=out))

@@ -26,8 +26,11 @@ hang.
 * ``hang``: longer than the time limit (the caller's alarm, or the
   campaign's watchdog; ``crash`` when the process dies).
 
-DEM engines and studies are stubbed (:func:`stubbed_engines`): the options
-are checked as usual, then the engine is not started (one line, status 2).
+Commands that start a DEM engine or a study (``compact``, ``study``) run
+through :func:`~morphopack.workflows.cli.check_command`: the real parsing,
+output checks and settings validation those commands make before they
+launch anything (the same functions, nothing replaced), status 0 where the
+engine would start; everything else runs whole through ``main``.
 """
 
 from __future__ import annotations
@@ -47,9 +50,8 @@ from hypothesis import strategies as st
 from morphopack.analysis.atomic import atomic_write
 from morphopack.analysis.formats import write_packing
 from morphopack.analysis.images import VoxelImage, write_image
-from morphopack.packing.errors import InputError
 from morphopack.packing.lattice import fcc_packing
-from morphopack.workflows.cli import build_parser, main
+from morphopack.workflows.cli import build_parser, check_command, main
 from morphopack.workflows.runtime.checkpoint import is_checkpoint_name
 
 #: A valid command line of each command, run from the folder of :func:`make_inputs`.
@@ -64,7 +66,7 @@ BASE = {
                     "--no-progress", "-o", "out"],
     "run": ["run", "scene.toml", "--no-progress"],
     "compact": ["compact", "--packing", "packing.txt", "-o", "out"],
-    "study convergence": ["study", "convergence", "--densities", "0.3", "--cells", "2", "--sweeps", "5",
+    "study convergence": ["study", "convergence", "--densities", "0.3", "--cells", "4", "--sweeps", "5",
                           "--no-progress", "-o", "out"],
     "study pressure": ["study", "pressure", "--densities", "0.3", "--cells", "2", "-o", "out"],
 }
@@ -193,26 +195,8 @@ def _snapshot(folder: Path) -> dict:
             for p in sorted(folder.rglob("*")) if not p.is_symlink()}
 
 
-@contextlib.contextmanager
-def stubbed_engines():
-    """DEM engines and studies checked but not started: an InputError right after their settings are validated."""
-    from morphopack.workflows.cli import study
-    from morphopack.workflows.pipelines import compact
-
-    def engine(name, needed_for=None):
-        raise InputError(f"{name}: not started in an adversarial case")
-
-    def study_stub(settings, *args, **kwargs):
-        if hasattr(settings, "validate"):
-            settings.validate()
-        raise InputError("study: not run in an adversarial case")
-
-    saved = compact.find_binary, study.run_convergence_study, study.pressure_study
-    compact.find_binary, study.run_convergence_study, study.pressure_study = engine, study_stub, study_stub
-    try:
-        yield
-    finally:
-        compact.find_binary, study.run_convergence_study, study.pressure_study = saved
+#: Commands checked up to the launch of their engine or study (:func:`~morphopack.workflows.cli.check_command`).
+LAUNCHING = {"compact", "study"}
 
 
 def run_case(argv, folder, limit=None) -> Outcome:
@@ -226,9 +210,9 @@ def run_case(argv, folder, limit=None) -> Outcome:
         os.chdir(folder)
         if limit:
             signal.alarm(int(limit))
-        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(out), stubbed_engines():
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(out):
             try:
-                status = main(argv)
+                status = check_command(argv) if argv[0] in LAUNCHING else main(argv)
             except SystemExit as exit_:  # argparse
                 status = exit_.code
     except Hang:

@@ -200,6 +200,24 @@ def _mkdirs(folder: Path) -> list:
     return created
 
 
+def check_outputs(folders=(), files=(), caches=()) -> list:
+    """The checks of :func:`output_transaction` before it changes anything (the parameters are its own).
+
+    Raises
+    ------
+    InputError
+        An output that cannot be written (:func:`~morphopack.workflows.runtime.outputs.check_output`)
+        or a folder of more than :data:`MAX_ENTRIES` files.
+    """
+    targets = [_Target(f, FOLDER) for f in list(folders) + [c for c, _ in caches]] + \
+        [_Target(p, kind) for p, kind in files]
+    for target in targets:
+        check_output(target.path, target.kind)
+        if target.kind == FOLDER and target.path.is_dir():
+            _count(target.path)
+    return targets
+
+
 @contextlib.contextmanager
 def output_transaction(folders=(), files=(), caches=(), command=None):
     """Check, lock and snapshot the outputs for the block; roll them back if it raises.
@@ -220,12 +238,7 @@ def output_transaction(folders=(), files=(), caches=(), command=None):
         The command line recorded in the locks.
     """
     reusable = {Path(folder).absolute(): set(names) for folder, names in caches}
-    targets = [_Target(f, FOLDER) for f in list(folders) + [c for c, _ in caches]] + \
-        [_Target(p, kind) for p, kind in files]
-    for target in targets:
-        check_output(target.path, target.kind)
-        if target.kind == FOLDER and target.path.is_dir():
-            _count(target.path)
+    targets = check_outputs(folders, files, caches)
     created = []
     with contextlib.ExitStack() as stack:
         try:

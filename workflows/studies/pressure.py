@@ -163,6 +163,17 @@ def pressure_markdown(rows, settings: PressureSettings) -> str:
     return "\n".join(lines)
 
 
+def pressure_checks(densities, moves, settings: PressureSettings) -> list:
+    """The (move rule, density, settings) of every check of a study, validated; InputError before anything runs."""
+    for move in moves:
+        if move not in ("metropolis", "paper", "paper1"):
+            raise InputError(f"unknown move {move!r}; choose metropolis, paper or paper1")
+    settings.validate()
+    return [("paper" if move == "paper1" else move, check_density(p),
+             dataclasses.replace(settings, repeats=1) if move == "paper1" else settings)
+            for move in moves for p in densities]
+
+
 def pressure_study(densities, moves, settings: PressureSettings, out_dir, jobs=2, scheduler=None) -> str:
     """Pressure checks of every (move, density) in ``jobs`` processes, or on the workers of the Dask
     ``scheduler`` (``tcp://HOST:8786``; :mod:`~morphopack.workflows.runtime.cluster`); writes
@@ -170,13 +181,7 @@ def pressure_study(densities, moves, settings: PressureSettings, out_dir, jobs=2
 
     ``moves`` among ``metropolis``, ``paper`` and ``paper1`` (the paper's rule with one trial per pick).
     """
-    for move in moves:
-        if move not in ("metropolis", "paper", "paper1"):
-            raise InputError(f"unknown move {move!r}; choose metropolis, paper or paper1")
-    settings.validate()
-    checks = [("paper" if move == "paper1" else move, check_density(p),
-               dataclasses.replace(settings, repeats=1) if move == "paper1" else settings)
-              for move in moves for p in densities]
+    checks = pressure_checks(densities, moves, settings)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     with cluster.executor(scheduler, jobs) as pool:  # every run of every check at once
