@@ -55,7 +55,7 @@ from morphopack.analysis.resources import check_memory, grid_voxels
 from morphopack.packing import _annealing_kernel as anneal_kernel
 from morphopack.packing import _eventchain_kernel as chains
 from morphopack.packing import _mc_kernel as mc_kernel
-from morphopack.packing.annealing import ALPHA, STEPS_PER_SPHERE, Annealing, HistogramControl, default_d0
+from morphopack.packing.annealing import Annealing, HistogramControl
 from morphopack.packing.errors import InputError
 from morphopack.packing.model import Packing
 from morphopack.packing.montecarlo import _MOVES, EVENT_CHAIN, MonteCarlo, _max_events
@@ -175,7 +175,7 @@ def check_monte_carlo(mc, where) -> None:
         mc.check_state()
     except InputError as error:
         raise InputError(f"{where}: {error}") from None
-    n, S, box = a["_n"], a["_S"], a["_box"]
+    S, box = a["_S"], a["_box"]
     radii = S[:, 3]
     lo, hi, periodic = a["_lo"], a["_hi"], a["_periodic"]
     length = hi - lo
