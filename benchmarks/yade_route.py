@@ -85,13 +85,13 @@ def measure_case(cells, sweeps, per_call, repeats, scratch):
 
 def rows_of(sweeps, best, same):
     emb, yade = best["embedded"], best["yade"]
-    timings = yade["yade"]["timings"]
+    timings = yade["yade"].get("timings", {})  # (older scripts record none)
     return [
         [f"{sweeps:g}", "embedded", fmt(emb["command"]), fmt(emb["run"]), fmt(emb["rate"] / 1e6), "", "", "", "", "",
          "", "", ""],
         [f"{sweeps:g}", "yade", fmt(yade["command"]), fmt(yade["run"]), fmt(yade["rate"] / 1e6),
-         fmt(timings["startup"]), fmt(timings["setup"]), fmt(timings["run"]), fmt(timings["body_copies"]),
-         str(yade["yade"]["body_copies"]), f"{yade['command'] / emb['command']:.2f}", f"{yade['run'] / emb['run']:.2f}",
+         fmt(timings.get("startup")), fmt(timings.get("setup")), fmt(timings.get("run")),
+         fmt(timings.get("body_copies")), str(yade["yade"].get("body_copies", yade["yade"]["pyrunner_calls"])), f"{yade['command'] / emb['command']:.2f}", f"{yade['run'] / emb['run']:.2f}",
          "yes" if same else "NO"],
     ]
 

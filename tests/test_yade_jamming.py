@@ -60,6 +60,20 @@ def test_rate_table_lines_are_jamming_parameters():
         assert name == "description" or f"    {name}=" in text  # a parameter of the script's table block
 
 
+def test_collect_reads_jamming_stats_into_one_table(tmp_path, capsys):
+    for name, rate, density in (("b", 0.01, 0.65), ("a", 0.1, 0.64)):
+        (tmp_path / f"{name}.stats.json").write_text(json.dumps(dict(
+            script="jamming", packing=f"{name}.txt", parameters=dict(compression_rate=rate, density=None),
+            jamming=dict(n=200, density=density, jammed=True, wall_time=1.5),
+            certificate=dict(jammed=True, q6=0.1, z_backbone=6.01, rattler_fraction=0.03, crystalline_fraction=0.0))))
+    (tmp_path / "other.stats.json").write_text(json.dumps(dict(script="mc_translations")))
+    assert batch.main(["collect", str(tmp_path), "-o", str(tmp_path / "sweep")]) == 0
+    lines = (tmp_path / "sweep.csv").read_text().splitlines()
+    assert lines[0] == ",".join(batch.JAM_COLUMNS)
+    assert [line.split(",")[2] for line in lines[1:]] == ["0.1", "0.01"]  # sorted by job: a, b
+    assert lines[1].split(",")[4:8] == ["0.64", "True", "True", "0.1"]
+
+
 @needs_yade
 @pytest.mark.yade
 @pytest.mark.slow
