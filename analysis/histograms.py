@@ -819,6 +819,7 @@ class WindowCounts:
         self._margin = max([g.multiplicity for g in grids] + [1]) + 1
         self._geom, self._ints, self._rot, self._kind, self._offset = geom, ints, rot, kind, offset
         self._nwin = np.array([max(int(np.count_nonzero(a)), 1) for a in inside], dtype=np.float64)
+        self._windows = np.array([g.windows for g in grids], np.int64)
         self._active = np.concatenate([a.ravel() for a in inside] + [np.zeros(0, bool)])
         self._weight = np.ones(S)
         self._metric = np.full(1, _k.NONE, np.int64)

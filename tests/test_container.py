@@ -144,3 +144,26 @@ def test_cylinder_reconstruction_keeps_every_sphere_wholly_inside(tmp_path):
     volume = math.pi * 100.0 * 20.0
     assert record["final"]["density"] == pytest.approx(np.sum(4 / 3 * math.pi * final.radii**3) / volume)
     assert "# container cylinder:12.0,12.0,10.0" in (tmp_path / "packing.txt").read_text()
+
+
+def test_interrupted_cylinder_reconstruction_resumes_bit_identical(tmp_path, monkeypatch):
+    """The checkpoint keeps the mask and the container: a resumed run equals the uninterrupted one."""
+    import morphopack.packing.annealing as annealing_module
+    from morphopack.workflows.runtime import checkpoint as ck
+    from test_checkpoint import _interrupt_after, _Killed
+
+    specimen = random_implant(unequal_radii(200, 8), LO, HI, CLOSED, seed=8, container=CYLINDER)
+    mask = VoxelImage(cylinder_mask((40, 48, 48), 24.0, 24.0, 20.0), 0.5, 0.0)
+    reference = masked_reference(specimen, mask, CYLINDER, LO, HI, windows="4x4x8@2", source="specimen")
+    settings = ReconstructSettings(reference="specimen", steps=3000, mc_sweeps=10, seed=2, report=False)
+    reconstruct(settings, tmp_path / "full", progress=False, reference=reference, checkpoint_every=None)
+    with monkeypatch.context() as patch:
+        patch.setattr(annealing_module, "_CHUNK", 500)
+        _interrupt_after(patch, 2, when=lambda state: state["phase"] == "anneal")
+        with pytest.raises(_Killed):
+            reconstruct(settings, tmp_path / "cut", progress=False, reference=reference, checkpoint_every=1.0)
+    state = ck.load_checkpoint(tmp_path / "cut", "reconstruct")
+    assert state["reference"].container == CYLINDER and np.array_equal(state["reference"].mask.data, mask.data)
+    reconstruct(settings, tmp_path / "cut", progress=False, resume=state, checkpoint_every=None)
+    for name in ("packing.txt", "start.txt"):
+        assert (tmp_path / "cut" / name).read_bytes() == (tmp_path / "full" / name).read_bytes()

@@ -435,7 +435,7 @@ def check_counts(counts, packing, reference, metric, where) -> None:
          f"{where}: not the box of the run")
     windows = sum(grid_voxels(packing.hi - packing.lo, spec.step) for spec in specs)
     check_memory(16.0 * windows, f"{where}: a recount of {windows:.3g} windows")
-    fresh = WindowCounts(packing, specs)
+    fresh = WindowCounts(packing, specs, mask=reference.mask)
     fresh.set_reference(reference.targets, metric=metric)
     b = vars(fresh)
     for key in ("_geom", "_ints", "_rot", "_kind", "_offset", "_nwin", "_windows", "_weight", "_metric", "_counts"):
