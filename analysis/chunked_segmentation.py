@@ -22,11 +22,15 @@ segmentation grain for grain because:
   by key), and a grain is *owned* (measured: voxels, centroid, border flag,
   sphericity) by the one chunk whose core holds its first voxel.
 
-A chunk is accepted when every grain that has a voxel in its core lies, with
-a band as wide as the grain itself plus the smoothing reach, inside the
-block (away from the faces where the block cuts the image); otherwise the
-chunk is segmented again with the halo doubled (the default halo,
-H = ⌈5·r̂⌉, is 2.5 mean grain diameters). Labels are numbered 1…n in the
+A chunk is accepted when every grain that has a voxel in its core stays
+clear of the faces where the block cuts the image by the largest extent of
+these grains plus the smoothing reach (so that the grain and its neighbours,
+their cores, markers and distances, are computed as in the whole image:
+within a grain's extent of a cut face the erosion, the distance transform
+and the markers differ); otherwise the chunk is
+segmented again with the halo grown by the voxels missing. The default halo,
+H = ⌈5·r̂⌉ (2.5 mean grain diameters, at least the reach of the separation),
+holds the grains of most chunks at once. Labels are numbered 1…n in the
 raster order of the grains' first voxels (as :func:`scipy.ndimage.label`
 numbers components; the in-memory erode and watershed number them by their
 markers instead: the same grains under other numbers).
@@ -75,8 +79,10 @@ SUBSAMPLE = 2**24
 class ImageSource:
     """A memory-mapped image that pickles as its path and reading options (for Dask workers).
 
-    Indexing returns a numpy array of the selected voxels; the file is opened
-    (memory-mapped) once per process.
+    Indexing returns a numpy array (a copy) of the selected voxels. The file
+    is memory-mapped afresh for each read and unmapped after it, so that the
+    pages read do not stay in the process's resident memory; an image that
+    cannot be memory-mapped (compressed TIFF, VTK) is read once per process.
     """
 
     path: str
@@ -84,26 +90,42 @@ class ImageSource:
 
     @property
     def image(self):
-        return _open(self.path, self.options)
+        """The :class:`~analysis.images.VoxelImage` (memory-mapped where the format allows)."""
+        return _open(self.path, self.options) if self._cached else read_image(self.path, **dict(self.options))
+
+    @property
+    def _cached(self) -> bool:
+        return not _header(self.path, self.options)[2]
 
     @property
     def shape(self):
-        return self.image.data.shape
+        return _header(self.path, self.options)[0]
 
     @property
     def dtype(self):
-        return self.image.data.dtype
+        return _header(self.path, self.options)[1]
 
     @property
     def ndim(self):
         return 3
 
     def __getitem__(self, key):
-        return np.asarray(self.image.data[key])
+        data = self.image.data
+        out = np.array(data[key])
+        del data
+        return out
 
 
 @functools.lru_cache(maxsize=4)
+def _header(path, options):
+    """(shape, dtype, memory-mapped) of an image."""
+    data = read_image(path, **dict(options)).data
+    return tuple(int(s) for s in data.shape), data.dtype, isinstance(data, np.memmap)
+
+
+@functools.lru_cache(maxsize=2)
 def _open(path, options):
+    """An image that cannot be memory-mapped, read once per process."""
     return read_image(path, **dict(options))
 
 
@@ -319,7 +341,7 @@ def _faces(block, block_id, *, source, given, grid, starts, shape, threshold, da
 # ------------------------------------------------------------------ one chunk
 def _segment_block(block, block_id, *, source, given, halo, grid, starts, shape, threshold, dark, smooth, method,
                    parameters, labels_path, shapes):
-    """Segment one chunk with a halo of ``halo`` (doubled until it holds the grains of the core: module
+    """Segment one chunk with a halo of ``halo`` (grown until it holds the grains of the core: module
     docstring); measure the grains it owns, write its core labels (local numbers) into ``labels_path``."""
     reach = smoothing_reach(smooth)
     wanted = halo
@@ -375,12 +397,12 @@ def _segment_block(block, block_id, *, source, given, halo, grid, starts, shape,
 
 def _shortfall(boxes, size, cut_low, cut_high, reach) -> int:
     """Voxels of halo missing: every box (a grain with voxels in the core) must stay clear of the faces where
-    the block cuts the image by half its own extent plus ``reach``. 0 or less when none is missing."""
+    the block cuts the image by the largest extent of these boxes plus ``reach``. 0 or less when none is missing."""
     if not boxes:
         return 0
     start = np.array([[s.start for s in box] for box in boxes])
     stop = np.array([[s.stop for s in box] for box in boxes])
-    band = (stop - start + 1) // 2 + reach
+    band = int((stop - start).max()) + reach
     low = np.where(cut_low, band - start, 0)
     high = np.where(cut_high, band - (np.asarray(size) - stop), 0)
     return int(max(low.max(), high.max()))
@@ -420,7 +442,7 @@ def segment_chunked(path, chunks, *, read_options=None, threshold="otsu", dark=F
         Must be false (default: the image's metadata): periodic images are segmented in memory.
     halo : int, optional
         First halo H (voxels; default ⌈5·r̂⌉, at least the reach of the
-        separation); doubled for a chunk whose grains it does not hold.
+        separation); grown for a chunk whose grains it does not hold.
     client : distributed.Client, optional
         Run on this Dask cluster (workers must see ``path`` and
         ``labels_path``); default Dask's local threaded scheduler.

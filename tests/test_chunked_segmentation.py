@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
 from morphopack.analysis.chunked_segmentation import chunked_bytes, segment_chunked
+from morphopack.analysis.formats import read_packing
 from morphopack.analysis.grain_shapes import sphericity
 from morphopack.analysis.images import VoxelImage, read_image, write_image
 from morphopack.analysis.resources import image_bytes
@@ -14,6 +17,9 @@ from morphopack.analysis.voxelize import voxelize
 from morphopack.packing.errors import InputError
 from morphopack.packing.lattice import fcc_packing
 from morphopack.packing.montecarlo import MonteCarlo
+from morphopack.workflows.cli import main
+from morphopack.workflows.pipelines.options import ImageOptions, SegmentationOptions, StructureInput
+from morphopack.workflows.runtime.guards import check_image
 
 
 def grey_image(path, n, cells, fraction=0.5, seed=3, sweeps=10):
@@ -102,3 +108,45 @@ def test_distributed_cluster_equals_in_memory(tmp_path):
                                   shapes=False)
     assert chunked.parameters["scheduler"] == "distributed" and chunked.parameters["chunks"] == 8
     assert_same_grains(seg, chunked, tmp_path / "labels.npy", shapes=False)
+
+
+@pytest.mark.slow
+def test_image2spheres_chunks_writes_the_in_memory_results(small, tmp_path):
+    """``image2spheres --chunks``: the same packing and granulometry rows as in memory, labels.npy = labels.tif."""
+    common = [str(small), "--separate", "watershed", "--smooth", "1", "--labels"]
+    assert main(["image2spheres", *common, "-o", str(tmp_path / "memory")]) == 0
+    assert main(["image2spheres", *common, "-o", str(tmp_path / "chunks"), "--chunks", "28", "--halo", "6"]) == 0
+    memory, chunks = tmp_path / "memory", tmp_path / "chunks"
+    packings = [read_packing(folder / "packing.txt") for folder in (memory, chunks)]
+    order = [np.lexsort(p.centres.T) for p in packings]
+    np.testing.assert_array_equal(packings[0].centres[order[0]], packings[1].centres[order[1]])
+    np.testing.assert_array_equal(packings[0].radii[order[0]], packings[1].radii[order[1]])
+    rows = [sorted(line.split(",", 1)[1] for line in (folder / "granulometry.csv").read_text().splitlines()[1:])
+            for folder in (memory, chunks)]
+    assert rows[0] == rows[1]
+    labels = read_image(memory / "labels.tif").data
+    np.testing.assert_array_equal(read_image(chunks / "labels.npy").data, first_voxel_order(labels, labels.max())[0])
+    metrics = [json.loads((folder / "metrics.json").read_text()) for folder in (memory, chunks)]
+    assert metrics[0]["sphericity"] == metrics[1]["sphericity"]
+    assert metrics[1]["segmentation"]["chunk_voxels"] == 28
+
+
+def test_structure_input_chunks_equal_in_memory(small):
+    """An image as a structure input (measure, reconstruct --reference) gives the same spheres with --chunks."""
+    packings = [StructureInput(segmentation=SegmentationOptions(chunks=chunks, halo=6)).load(small)
+                for chunks in (None, 28)]
+    order = [np.lexsort(p.centres.T) for p in packings]
+    np.testing.assert_array_equal(packings[0].centres[order[0]], packings[1].centres[order[1]])
+    with pytest.raises(InputError, match="in memory"):
+        StructureInput(segmentation=SegmentationOptions(chunks=28, mask="auto")).load(small)
+
+
+def test_memory_guard_uses_the_chunked_estimate(monkeypatch, tmp_path):
+    """A 2048³ uint8 image is refused in memory within 24 GiB and accepted in chunks of 128³."""
+    monkeypatch.setenv("MORPHOPACK_MEMORY", "24G")
+    reading = ImageOptions(raw_shape=(2048, 2048, 2048), raw_dtype="uint8")
+    with pytest.raises(InputError, match="needs about"):
+        check_image(tmp_path / "big.raw", reading, "segmenting", SegmentationOptions())
+    check_image(tmp_path / "big.raw", reading, "segmenting", SegmentationOptions(chunks=128))
+    with pytest.raises(InputError, match=r"chunks of 1024\^3"):
+        check_image(tmp_path / "big.raw", reading, "segmenting", SegmentationOptions(chunks=1024))
