@@ -247,18 +247,18 @@ TABLE = (Path(__file__).resolve().parent.parent / "yade_scripts" / "dem_sweep.ta
 
 
 class _Stop(Exception):
-    """The stub of compact: the table and settings passed validation."""
+    """Where compact would start the engine: the table and settings passed its checks."""
 
 
 @FUZZ
 @given(data=st.data())
 def test_malformed_yade_batch_tables(tmp_path, monkeypatch, data):
     import morphopack.packing.rsa as rsa
-    from morphopack.workflows.pipelines.compact import CompactSettings
+    from morphopack.workflows.pipelines.compact import CompactSettings, prepare
 
     def compact(settings, job):
         assert isinstance(settings, CompactSettings)
-        settings.validate()
+        prepare(settings)  # what compact checks before it starts the engine
         raise _Stop
 
     real = rsa.random_sequential_addition
@@ -321,13 +321,17 @@ def scene_files(draw, folder):
 
 
 def _stub(name):
-    """A scene step that only builds and validates its settings (no simulation)."""
-    from morphopack.workflows.pipelines.compact import CompactSettings
+    """A scene step that runs its checks up to the simulation (compact and study: all they check before a launch)."""
+    from morphopack.workflows.cli import compact as compact_cli
+    from morphopack.workflows.cli import study as study_cli
+    from morphopack.workflows.pipelines.compact import prepare
     from morphopack.workflows.pipelines.reconstruct import ReconstructSettings
 
     def step(options, out, progress):
         if name == "compact":
-            CompactSettings(**options).validate()
+            prepare(compact_cli.scene_settings(options, out))
+        elif name == "study":
+            study_cli.scene_settings(options, out)
         elif name == "reconstruct":  # as its scene_step: the reference defaults to the scene's packing
             settings = {k: v for k, v in options.items() if k not in ("output", "runs", "aggregates")}
             ReconstructSettings(**{"reference": "{output}/packing.txt", **settings}).validate()
