@@ -27,7 +27,8 @@ clear of the faces where the block cuts the image by the largest extent of
 these grains plus the smoothing reach (so that the grain and its neighbours,
 their cores, markers and distances, are computed as in the whole image:
 within a grain's extent of a cut face the erosion, the distance transform
-and the markers differ); otherwise the chunk is
+and the markers differ; a connected component of ``none`` needs only to not
+touch a cut face); otherwise the chunk is
 segmented again with the halo grown by the voxels missing. The default halo,
 H = ⌈5·r̂⌉ (2.5 mean grain diameters, at least the reach of the separation),
 holds the grains of most chunks at once. Labels are numbered 1…n in the
@@ -355,7 +356,8 @@ def _segment_block(block, block_id, *, source, given, halo, grid, starts, shape,
         del mask
         present = np.flatnonzero(np.bincount(labels[core].ravel(), minlength=n + 1)[1:]) + 1
         boxes = ndimage.find_objects(labels, max_label=n)
-        lacking = _shortfall([boxes[k - 1] for k in present], labels.shape, b0 > 0, b1 < np.array(shape), reach)
+        lacking = _shortfall([boxes[k - 1] for k in present], labels.shape, b0 > 0, b1 < np.array(shape), reach,
+                             method != "none")
         if lacking <= 0 or (b0 == 0).all() and (b1 == np.array(shape)).all():
             break
         wanted += lacking
@@ -395,14 +397,15 @@ def _segment_block(block, block_id, *, source, given, halo, grid, starts, shape,
             "core": (c0, c1)}
 
 
-def _shortfall(boxes, size, cut_low, cut_high, reach) -> int:
+def _shortfall(boxes, size, cut_low, cut_high, reach, neighbours=True) -> int:
     """Voxels of halo missing: every box (a grain with voxels in the core) must stay clear of the faces where
-    the block cuts the image by the largest extent of these boxes plus ``reach``. 0 or less when none is missing."""
+    the block cuts the image by the largest extent of these boxes plus ``reach`` (by ``reach`` + 1 without
+    ``neighbours``: a connected component depends on itself only). 0 or less when none is missing."""
     if not boxes:
         return 0
     start = np.array([[s.start for s in box] for box in boxes])
     stop = np.array([[s.stop for s in box] for box in boxes])
-    band = int((stop - start).max()) + reach
+    band = (int((stop - start).max()) if neighbours else 1) + reach
     low = np.where(cut_low, band - start, 0)
     high = np.where(cut_high, band - (np.asarray(size) - stop), 0)
     return int(max(low.max(), high.max()))
