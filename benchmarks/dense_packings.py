@@ -228,6 +228,16 @@ def plots(stem, rate_rows, packings):
         ax.legend(fontsize=7)
 
 
+def scaling(a, b):
+    """One sentence: peak memory and steps of two default-rate rows, CPU time ∝ N^k, extrapolated to N = 10⁶."""
+    exponent = math.log(b["cpu"] / a["cpu"]) / math.log(b["n"] / a["n"])
+    t6 = b["cpu"] * (1e6 / b["n"]) ** exponent
+    m6 = b["peak_mb"] * 1e6 / b["n"]
+    return (f"Peak RSS {a['peak_mb']:.0f} MB at N = {a['n']:,}, {b['peak_mb']:.0f} MB at N = {b['n']:,}; FIRE + MD "
+            f"steps {a['steps']:,} and {b['steps']:,}. CPU time ∝ N^{exponent:.2f}: N = 10⁶ would take about "
+            f"{t6 / 60:.0f} CPU min and {m6 / 1024:.1f} GB (extrapolated from these two points, not run).")
+
+
 def large_only(machine, n, args):
     """Time and peak memory at N = n and N = --large (default rate), extrapolated to 10⁶."""
     jam(np.ones(200), rate=0.1, seed=0)
@@ -235,14 +245,8 @@ def large_only(machine, n, args):
     print(a, flush=True)
     b = run_jam(args.large, DEFAULT_RATE, args.seed)[1]
     print(b, flush=True)
-    exponent = math.log(b["cpu"] / a["cpu"]) / math.log(b["n"] / a["n"])
-    t6 = b["cpu"] * (1e6 / b["n"]) ** exponent
-    m6 = b["peak_mb"] * 1e6 / b["n"]
     text = [f"# Dense random packings: time and memory against N (rate {DEFAULT_RATE:g})", "", machine.line(), "",
-            table([a, b]), "", f"Peak RSS {a['peak_mb']:.0f} MB at N = {a['n']:,}, {b['peak_mb']:.0f} MB at "
-            f"N = {b['n']:,}; FIRE + MD steps {a['steps']:,} and {b['steps']:,}. CPU time ∝ N^{exponent:.2f}: "
-            f"N = 10⁶ would take about {t6 / 60:.0f} CPU min and {m6 / 1024:.1f} GB (extrapolated from these two "
-            "points, not run)."]
+            table([a, b]), "", scaling(a, b)]
     write_text(RESULTS / "dense_packings_large.md", "\n".join(text))
     print("\n".join(text))
 
@@ -260,6 +264,8 @@ def main(argv=None):
                         help="folder PackingGeneration is built into (outside the repository)")
     parser.add_argument("--poly-n", type=int, default=None,
                         help="N of the lognormal (σ/⟨R⟩ = 0.2) run (default 2000, quick 500; 0: none)")
+    parser.add_argument("--poly-rate", type=float, default=3e-3,
+                        help="the slower rate of the lognormal runs (besides the default rate)")
     parser.add_argument("--no-yade", action="store_true", help="skip YADE")
     parser.add_argument("--liggghts-n", type=int, default=None,
                         help="N of the LIGGGHTS compaction (default 4000, quick 500; 0: none)")
@@ -282,9 +288,14 @@ def main(argv=None):
             packings.append((f"morphopack rate {rate:g}", result.packing))
     rate_rows = list(rows)
     poly_n = args.poly_n if args.poly_n is not None else (500 if args.quick else 2000)
-    if poly_n:
-        rows.append(run_jam(poly_n, DEFAULT_RATE, args.seed, radii="lognormal:0.2")[1])
+    for rate in dict.fromkeys([DEFAULT_RATE, args.poly_rate]) if poly_n else ():
+        rows.append(run_jam(poly_n, rate, args.seed, radii="lognormal:0.2")[1])
         print(rows[-1], flush=True)
+    large = None
+    if not args.quick and args.large:
+        large = run_jam(args.large, DEFAULT_RATE, args.seed)[1]
+        rows.append(large)
+        print(large, flush=True)
     binary, why = packing_generation_binary(args.packing_generation, args.cache)
     if binary:
         packing, stages, cpu = run_packing_generation(binary, n, args.seed, 1e-2)
@@ -312,6 +323,8 @@ def main(argv=None):
     plots(stem, rate_rows, packings)
     text = [f"# Dense random packings (N = {n:,}, periodic)", "", machine.line(), "", table(rows), ""]
     text += [f"- {note}" for note in notes]
+    if large is not None:
+        text += ["", scaling(next(r for r in rate_rows if r["rate"] == DEFAULT_RATE), large)]
     text += ["", f"Figures: {stem}_phi_rate.png (φ against the rate), {stem}_gr.png (g(r); dotted: √3·d, 2·d)."]
     write_text(RESULTS / f"{stem}.md", "\n".join(text))
     print("\n".join(text))

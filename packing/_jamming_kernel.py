@@ -22,11 +22,12 @@ Data layout (the kernel's internal order, box corner at the origin):
 ``box``     (4, 3) float64  rows: L; L on periodic axes, else 0 (image
                              shift); L/2 on periodic axes, else +inf; 1 on
                              closed axes, else 0
-``ncell``   (3,)   int64    cells per axis, side ≥ 2·r_max + skin
-
-The lists stay exact while 2·(largest displacement since the build) plus
-2·(largest radius growth since the build) stays below the skin (triangle
-inequality); each step checks it and rebuilds when it fails. All loops are
+The lists stay exact while the sum of the two largest displacements since
+the build plus 2·(largest radius growth since the build) stays below the
+skin (triangle inequality: a pair moves closer by at most the sum of its
+two displacements); each step checks it and rebuilds when it fails. Each
+build bins the centres in cells of side ≥ 2·r_max + skin for the current
+radii. All loops are
 serial, so results are bit-identical run to run (on a shared machine,
 fine-grained thread launches cost more than they save).
 """
@@ -64,8 +65,8 @@ def _image(d, box, a):
 
 
 @njit(cache=True)
-def build_lists(x, r, box, ncell, skin, nbr, cnt, x_ref):
-    """Wrap periodic axes, bin the centres in cells and rebuild the half lists.
+def build_lists(x, r, box, skin, nbr, cnt, x_ref):
+    """Wrap periodic axes, bin the centres in cells (side ≥ 2·r_max + skin) and rebuild the half lists.
 
     Returns the longest list; lists longer than K are cut, and the caller
     grows ``nbr`` and calls again when the result exceeds K.
@@ -78,6 +79,12 @@ def build_lists(x, r, box, ncell, skin, nbr, cnt, x_ref):
                 y = x[i, a] % box[0, a]
                 x[i, a] = y if y < box[0, a] else 0.0
             x_ref[i, a] = x[i, a]
+    r_max = 0.0
+    for i in range(n):
+        r_max = max(r_max, r[i])
+    ncell = np.empty(3, np.int64)
+    for a in range(3):
+        ncell[a] = max(1, int(math.floor(box[0, a] / (2.0 * r_max + skin))))
     m = ncell[0] * ncell[1] * ncell[2]
     cell = np.empty(n, np.int64)
     start = np.zeros(m + 1, np.int64)
@@ -95,11 +102,24 @@ def build_lists(x, r, box, ncell, skin, nbr, cnt, x_ref):
     for i in range(n):
         members[fill[cell[i]]] = i
         fill[cell[i]] += 1
+    xs = np.empty((n, 3))  # centres and radii in cell order: the candidates of a cell lie contiguous
+    rs = np.empty(n)
+    for p in range(n):
+        j = members[p]
+        xs[p, 0] = x[j, 0]
+        xs[p, 1] = x[j, 1]
+        xs[p, 2] = x[j, 2]
+        rs[p] = r[j]
     longest = 0
     lo = np.empty(3, np.int64)
     hi = np.empty(3, np.int64)
     home = np.empty(3, np.int64)
-    for i in range(n):
+    for q in range(n):  # spheres in cell order
+        i = members[q]
+        xi = xs[q, 0]
+        yi = xs[q, 1]
+        zi = xs[q, 2]
+        ri = rs[q] + skin
         c = cell[i]
         home[2] = c % ncell[2]
         home[1] = (c // ncell[2]) % ncell[1]
@@ -131,12 +151,11 @@ def build_lists(x, r, box, ncell, skin, nbr, cnt, x_ref):
                         j = members[p]
                         if j <= i:
                             continue
-                        d2 = 0.0
-                        for a in range(3):
-                            d = _image(x[i, a] - x[j, a], box, a)
-                            d2 += d * d
-                        cut = r[i] + r[j] + skin
-                        if d2 < cut * cut:
+                        dx = _image(xi - xs[p, 0], box, 0)
+                        dy = _image(yi - xs[p, 1], box, 1)
+                        dz = _image(zi - xs[p, 2], box, 2)
+                        cut = ri + rs[p]
+                        if dx * dx + dy * dy + dz * dz < cut * cut:
                             if k < K:
                                 nbr[i, k] = j
                             k += 1
@@ -225,7 +244,7 @@ def forces(x, r, box, nbr, cnt, f, v, sums):
 
 
 @njit(cache=True)
-def fire_minimise(x, r, box, ncell, skin, nbr, cnt, x_ref, max_steps, energy_zero, overlap_floor, largest_stop,
+def fire_minimise(x, r, box, skin, nbr, cnt, x_ref, max_steps, energy_zero, overlap_floor, largest_stop,
                   force_tol, dt_start, dt_max, sums):
     """FIRE 2.0 minimisation of U at fixed radii (Bitzek et al. 2006; Guénolé et al. 2020, semi-implicit Euler).
 
@@ -249,7 +268,7 @@ def fire_minimise(x, r, box, ncell, skin, nbr, cnt, x_ref, max_steps, energy_zer
     n = x.shape[0]
     v = np.zeros((n, 3))
     f = np.zeros((n, 3))
-    if build_lists(x, r, box, ncell, skin, nbr, cnt, x_ref) > nbr.shape[1]:
+    if build_lists(x, r, box, skin, nbr, cnt, x_ref) > nbr.shape[1]:
         return LIST_OVERFLOW, 0
     builds = 1.0
     forces(x, r, box, nbr, cnt, f, v, sums)
@@ -288,7 +307,8 @@ def fire_minimise(x, r, box, ncell, skin, nbr, cnt, x_ref, max_steps, energy_zer
         w2 = max(v2 + 2.0 * dt * power + dt * dt * f2, 0.0)  # |v + dt·F|²
         mix = alpha * math.sqrt(w2 / f2) if f2 > 0.0 else 0.0
         damp = 1.0 - alpha
-        moved2 = 0.0
+        far1 = 0.0  # the two largest squared displacements since the build
+        far2 = 0.0
         v2 = 0.0
         for i in range(n):
             m = 0.0
@@ -300,10 +320,13 @@ def fire_minimise(x, r, box, ncell, skin, nbr, cnt, x_ref, max_steps, energy_zer
                 x[i, a] += dt * w
                 d = x[i, a] - x_ref[i, a]
                 m += d * d
-            moved2 = max(moved2, m)
+            if m > far2:
+                far2 = m
+                if far2 > far1:
+                    far1, far2 = far2, far1
         step += 1
-        if 2.0 * math.sqrt(moved2) >= skin:
-            if build_lists(x, r, box, ncell, skin, nbr, cnt, x_ref) > nbr.shape[1]:
+        if math.sqrt(far1) + math.sqrt(far2) >= skin:
+            if build_lists(x, r, box, skin, nbr, cnt, x_ref) > nbr.shape[1]:
                 sums[6] = builds
                 return LIST_OVERFLOW, step
             builds += 1.0
@@ -311,7 +334,7 @@ def fire_minimise(x, r, box, ncell, skin, nbr, cnt, x_ref, max_steps, energy_zer
 
 
 @njit(cache=True)
-def compress_md(x, v, r, box, ncell, skin, nbr, cnt, x_ref, temperature, growth, dt, max_steps, density_stop,
+def compress_md(x, v, r, box, skin, nbr, cnt, x_ref, temperature, growth, dt, max_steps, density_stop,
                 pressure_stop, sample_every, samples, sums):
     """Thermal compression: velocity Verlet at constant kinetic temperature T while every radius grows.
 
@@ -323,13 +346,14 @@ def compress_md(x, v, r, box, ncell, skin, nbr, cnt, x_ref, temperature, growth,
     (PRESSURE_REACHED: the fluid has arrested), after ``max_steps`` steps
     (STEP_LIMIT), or on a list overflow (LIST_OVERFLOW).
 
-    ``samples`` (S, 3) receives (step, φ, Z) every ``sample_every`` steps.
+    ``samples`` (S, 3) receives (step, φ, Z) every ``sample_every`` steps,
+    sums[6] the number of list builds.
     Returns (status, steps, samples written).
     """
     n = x.shape[0]
     volume = box[0, 0] * box[0, 1] * box[0, 2]
     f = np.zeros((n, 3))
-    if build_lists(x, r, box, ncell, skin, nbr, cnt, x_ref) > nbr.shape[1]:
+    if build_lists(x, r, box, skin, nbr, cnt, x_ref) > nbr.shape[1]:
         return LIST_OVERFLOW, 0, 0
     forces(x, r, box, nbr, cnt, f, v, sums)
     factor = 1.0 + growth * dt
@@ -337,11 +361,13 @@ def compress_md(x, v, r, box, ncell, skin, nbr, cnt, x_ref, temperature, growth,
     for i in range(n):
         r_max = max(r_max, r[i])
     r_built = r_max
+    builds = 1.0
     kinetic = 3.0 * (n - 1) * temperature
     written = 0
     step = 0
     c = 1.0  # isokinetic rescaling of the last step, applied with the next half kick
     while True:
+        sums[6] = builds
         if step % sample_every == 0 or step >= max_steps:
             cubes = 0.0
             for i in range(n):
@@ -359,7 +385,8 @@ def compress_md(x, v, r, box, ncell, skin, nbr, cnt, x_ref, temperature, growth,
                 return PRESSURE_REACHED, step, written
             if step >= max_steps:
                 return STEP_LIMIT, step, written
-        moved2 = 0.0
+        far1 = 0.0
+        far2 = 0.0
         for i in range(n):
             m = 0.0
             for a in range(3):
@@ -367,14 +394,18 @@ def compress_md(x, v, r, box, ncell, skin, nbr, cnt, x_ref, temperature, growth,
                 x[i, a] += dt * v[i, a]
                 d = x[i, a] - x_ref[i, a]
                 m += d * d
-            moved2 = max(moved2, m)
+            if m > far2:
+                far2 = m
+                if far2 > far1:
+                    far1, far2 = far2, far1
             r[i] *= factor
         r_max *= factor
         step += 1
-        if 2.0 * math.sqrt(moved2) + 2.0 * (r_max - r_built) >= skin:
-            if build_lists(x, r, box, ncell, skin, nbr, cnt, x_ref) > nbr.shape[1]:
+        if math.sqrt(far1) + math.sqrt(far2) + 2.0 * (r_max - r_built) >= skin:
+            if build_lists(x, r, box, skin, nbr, cnt, x_ref) > nbr.shape[1]:
                 return LIST_OVERFLOW, step, written
             r_built = r_max
+            builds += 1.0
         forces(x, r, box, nbr, cnt, f, v, sums)
         v2 = 0.0
         for i in range(n):

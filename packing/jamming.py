@@ -90,7 +90,8 @@ FORCE_TOLERANCE = 1e-2
 PRESSURE_STOP = 100.0
 #: Collision overlap of the thermal run as a fraction of the mean diameter: T = (THERMAL_OVERLAP·σ̄)².
 THERMAL_OVERLAP = 0.01
-_SKIN = 0.3          # Verlet skin (units of the mean radius)
+_SKIN = 0.3          # Verlet skin of FIRE (units of the mean radius)
+_SKIN_MD = 0.5       # of the thermal run: its fastest spheres cross a skin in a few steps, a list build costs ~10 steps
 _MD_DT = 0.3          # MD time step (unit mass and stiffness: collision half-period π/√2 ≈ 2.2)
 _FIRE_DT = 0.1
 _FIRE_DT_MAX = 0.5
@@ -135,7 +136,7 @@ class JammingResult:
         after the overlap removal: 1.5·(largest relative overlap of the
         jammed soft state, or removed by the final shrink), at least 1e-9. Give it to :func:`analysis.jamming_certificate.certify`.
     steps : dict
-        MD and FIRE steps, and the neighbour list builds of FIRE.
+        MD and FIRE steps, and the neighbour list builds of both.
     wall_time : float
         Seconds.
     rate : float or None
@@ -181,12 +182,12 @@ class _SoftSpheres:
         self.r = self.r0.copy()
         n = len(self.r0)
         self.skin = _SKIN * float(self.r0.mean())
-        cut = 2.0 * float(self.r0.max()) * r_scale_max + self.skin
+        self.skin_md = _SKIN_MD * float(self.r0.mean())
+        cut = 2.0 * float(self.r0.max()) * r_scale_max + self.skin_md
         edges = self.box[0]
         if np.any(np.asarray(periodic) & (edges < 2.0 * cut)):
             raise InputError(f"the periodic box {edges.min():.4g} is shorter than twice the interaction range "
                              f"{cut:.4g}: use more spheres")
-        self.ncell = np.maximum(1, np.floor(edges / cut)).astype(np.int64)
         self.nbr = np.zeros((n, 16), np.int32)
         self.cnt = np.zeros(n, np.int32)
         self.x_ref = np.zeros((n, 3))
@@ -209,11 +210,11 @@ class _SoftSpheres:
         self.scale = float(scale)
         self.r = self.r0 * self.scale
 
-    def _grow_lists(self):
-        """Build the lists, widening them until none is cut."""
+    def _grow_lists(self, skin=None):
+        """Build the lists (skin: default that of FIRE), widening them until none is cut."""
         while True:
-            longest = kernel.build_lists(self.x, self.r, self.box, self.ncell, self.skin, self.nbr, self.cnt,
-                                         self.x_ref)
+            longest = kernel.build_lists(self.x, self.r, self.box, self.skin if skin is None else skin, self.nbr,
+                                         self.cnt, self.x_ref)
             if longest <= self.nbr.shape[1]:
                 return
             self.nbr = np.zeros((len(self.r), int(16 * math.ceil((longest + 4) / 16))), np.int32)
@@ -222,7 +223,7 @@ class _SoftSpheres:
         """FIRE at the current radii; returns (status, steps)."""
         total = 0
         while True:
-            status, steps = kernel.fire_minimise(self.x, self.r, self.box, self.ncell, self.skin, self.nbr, self.cnt,
+            status, steps = kernel.fire_minimise(self.x, self.r, self.box, self.skin, self.nbr, self.cnt,
                                                  self.x_ref, max_steps - total, ENERGY_ZERO * 4.0,
                                                  self.overlap_floor, self.largest_stop, FORCE_TOLERANCE,
                                                  _FIRE_DT, _FIRE_DT_MAX, self.sums)
@@ -248,14 +249,15 @@ class _SoftSpheres:
         taken = 0
         while True:
             status, steps, count = kernel.compress_md(
-                self.x, v, self.r, self.box, self.ncell, self.skin, self.nbr, self.cnt, self.x_ref, temperature,
+                self.x, v, self.r, self.box, self.skin_md, self.nbr, self.cnt, self.x_ref, temperature,
                 growth, _MD_DT, max_steps - taken, density_stop, PRESSURE_STOP, _SAMPLE_EVERY, samples[written:],
                 self.sums)
             taken += steps
             written += count
+            self.list_builds += int(self.sums[6])
             if status != kernel.LIST_OVERFLOW:
                 break
-            self._grow_lists()
+            self._grow_lists(self.skin_md)
         self.md_steps += taken
         self.set_scale(float(np.mean(self.r / self.r0)))
         return samples[:written]
