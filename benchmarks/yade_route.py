@@ -5,7 +5,9 @@ from the same settings (FCC at p = 0.45, Metropolis, seed 1), as separate
 processes, as a user runs them. Measured per engine (best of ``--repeats``):
 
 - *command*: wall time of the whole command (interpreter, imports, numba
-  kernels from their cache, start, run, check, outputs);
+  kernels from their cache, start, run, check, outputs), and its CPU time
+  (user + system of the process and of YADE, its child): on a shared
+  machine the CPU ratio is the steadier one;
 - *run*: ``run.json["wall_time_s"]``, the part after the start is built:
   the MC itself (embedded), or the whole YADE process (yade);
 - for YADE, from the script's stats (``yade/mc.stats.json["yade"]["timings"]``):
@@ -28,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import tempfile
@@ -56,16 +59,17 @@ def parse_args(argv=None):
 
 
 def run_generate(engine, cells, sweeps, per_call, out):
-    """(command wall s, run.json, YADE stats or None) of one ``morphopack generate``."""
+    """(command wall s, command CPU s, run.json, YADE stats or None) of one ``morphopack generate``."""
     command = [sys.executable, "-m", "morphopack.workflows.cli", "generate", "--density", "0.45", "--cells",
                str(cells), "--move", "metropolis", "--sweeps", repr(sweeps), "--seed", "1", "--engine", engine,
                "--sweeps-per-call", repr(per_call), "--no-progress", "--no-checkpoint", "-o", str(out)]
-    began = time.perf_counter()
+    began, times = time.perf_counter(), os.times()
     subprocess.run(command, check=True, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL)
-    wall = time.perf_counter() - began
+    wall, after = time.perf_counter() - began, os.times()
+    cpu = after.children_user + after.children_system - times.children_user - times.children_system
     record = json.loads((out / "run.json").read_text())
     stats = out / "yade" / "mc.stats.json"
-    return wall, record, json.loads(stats.read_text())["yade"] if engine == "yade" else None
+    return wall, cpu, record, json.loads(stats.read_text())["yade"] if engine == "yade" else None
 
 
 def measure_case(cells, sweeps, per_call, repeats, scratch):
@@ -74,9 +78,9 @@ def measure_case(cells, sweeps, per_call, repeats, scratch):
     for repeat in range(repeats):
         for engine in ENGINES:
             out = scratch / f"{engine}-{cells}-{sweeps:g}-{repeat}"
-            wall, record, yade = run_generate(engine, cells, sweeps, per_call, out)
+            wall, cpu, record, yade = run_generate(engine, cells, sweeps, per_call, out)
             if engine not in best or wall < best[engine]["command"]:
-                best[engine] = {"command": wall, "run": record["wall_time_s"], "n": record["n"],
+                best[engine] = {"command": wall, "cpu": cpu, "run": record["wall_time_s"], "n": record["n"],
                                 "rate": record["kernel_trial_moves_per_s"], "yade": yade, "out": out}
     a, b = (best[e]["out"] / "packing.txt" for e in ENGINES)
     same = a.read_bytes() == b.read_bytes() and np.array_equal(read_packing(a).centres, read_packing(b).centres)
@@ -87,11 +91,12 @@ def rows_of(sweeps, best, same):
     emb, yade = best["embedded"], best["yade"]
     timings = yade["yade"].get("timings", {})  # (older scripts record none)
     return [
-        [f"{sweeps:g}", "embedded", fmt(emb["command"]), fmt(emb["run"]), fmt(emb["rate"] / 1e6), "", "", "", "", "",
-         "", "", ""],
-        [f"{sweeps:g}", "yade", fmt(yade["command"]), fmt(yade["run"]), fmt(yade["rate"] / 1e6),
+        [f"{sweeps:g}", "embedded", fmt(emb["command"]), fmt(emb["cpu"]), fmt(emb["run"]), fmt(emb["rate"] / 1e6), "",
+         "", "", "", "", "", "", "", ""],
+        [f"{sweeps:g}", "yade", fmt(yade["command"]), fmt(yade["cpu"]), fmt(yade["run"]), fmt(yade["rate"] / 1e6),
          fmt(timings.get("startup")), fmt(timings.get("setup")), fmt(timings.get("run")),
-         fmt(timings.get("body_copies")), str(yade["yade"].get("body_copies", yade["yade"]["pyrunner_calls"])), f"{yade['command'] / emb['command']:.2f}", f"{yade['run'] / emb['run']:.2f}",
+         fmt(timings.get("body_copies")), str(yade["yade"].get("body_copies", yade["yade"]["pyrunner_calls"])),
+         f"{yade['command'] / emb['command']:.2f}", f"{yade['cpu'] / emb['cpu']:.2f}", f"{yade['run'] / emb['run']:.2f}",
          "yes" if same else "NO"],
     ]
 
@@ -108,9 +113,10 @@ def main(argv=None) -> int:
             best, same = measure_case(cells, sweeps, args.sweeps_per_call, repeats, Path(scratch))
             rows += rows_of(sweeps, best, same)
             n = best["embedded"]["n"]
-    header = ["sweeps", "engine", "command (s)", "run (s)", "kernel (10⁶ moves/s)", "YADE start-up (s)",
-              "setup (s)", "O.run (s)", "copies (s)", "copies", "ratio command", "ratio run", "same bits"]
-    table = markdown_table(header, rows, align="rl" + "r" * 10 + "c")
+    header = ["sweeps", "engine", "command (s)", "command CPU (s)", "run (s)", "kernel (10⁶ moves/s)",
+              "YADE start-up (s)", "setup (s)", "O.run (s)", "copies (s)", "copies", "ratio command", "ratio CPU",
+              "ratio run", "same bits"]
+    table = markdown_table(header, rows, align="rl" + "r" * 12 + "c")
     text = (f"# The YADE route against the embedded engine\n\n{machine.line()}\n\n"
             f"`generate --density 0.45 --cells {cells} --move metropolis --seed 1` (N = {n}), "
             f"`--sweeps-per-call {args.sweeps_per_call:g}` for YADE, best of {repeats}; ratios yade / embedded.\n\n"
