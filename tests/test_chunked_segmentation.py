@@ -95,18 +95,37 @@ def test_chunked_memory_estimate_scales_with_blocks():
     assert chunked_bytes((2048,) * 3, "uint8", 128, 40) < 24 * 2**30 < image_bytes((2048,) * 3, "uint8")
 
 
+def touching_spheres(path, n, radius, seed=5):
+    """A noisy uint8 image (n³) of overlapping spheres on a jittered cubic lattice of spacing 1.9·radius."""
+    rng = np.random.Generator(np.random.PCG64(seed))
+    axis = np.arange(radius, n - radius / 2, 1.9 * radius)
+    centres = np.stack(np.meshgrid(axis, axis, axis, indexing="ij"), -1).reshape(-1, 3)
+    centres += rng.uniform(-0.3 * radius, 0.3 * radius, centres.shape)
+    data = rng.integers(40, 90, (n, n, n), dtype=np.uint8)
+    reach = int(np.ceil(radius))
+    for centre in centres:
+        lo = np.maximum(centre.astype(int) - reach, 0)
+        hi = np.minimum(centre.astype(int) + reach + 2, n)
+        z, y, x = np.ogrid[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]]
+        inside = (z - centre[0]) ** 2 + (y - centre[1]) ** 2 + (x - centre[2]) ** 2 <= radius**2
+        box = data[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]]
+        box[inside] = 150 + box[inside]
+    np.save(path, data)
+    return path
+
+
 @pytest.mark.slow
 def test_distributed_cluster_equals_in_memory(tmp_path):
     """256³ in chunks of 128³ on a LocalCluster of 2 workers: the in-memory watershed grains, label for label."""
     distributed = pytest.importorskip("distributed")
-    path = grey_image(tmp_path / "image.npy", 256, 10, fraction=0.3, sweeps=4)
-    image = read_image(path)
-    seg = segment(image, "otsu", separate="watershed")
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=None) as cluster, \
+    path = touching_spheres(tmp_path / "image.npy", 256, 6.0)
+    seg = segment(read_image(path), "otsu", separate="watershed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None) as cluster, \
             distributed.Client(cluster) as client:
         chunked = segment_chunked(path, 128, separate="watershed", client=client, labels_path=tmp_path / "labels.npy",
                                   shapes=False)
     assert chunked.parameters["scheduler"] == "distributed" and chunked.parameters["chunks"] == 8
+    assert seg.n > 1000
     assert_same_grains(seg, chunked, tmp_path / "labels.npy", shapes=False)
 
 
