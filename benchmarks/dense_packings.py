@@ -264,20 +264,20 @@ def main(argv=None):
                         help="folder PackingGeneration is built into (outside the repository)")
     parser.add_argument("--poly-n", type=int, default=None,
                         help="N of the lognormal (σ/⟨R⟩ = 0.2) run (default 2000, quick 500; 0: none)")
-    parser.add_argument("--poly-rate", type=float, default=3e-3,
+    parser.add_argument("--poly-rate", type=float, default=1e-3,
                         help="the slower rate of the lognormal runs (besides the default rate)")
     parser.add_argument("--no-yade", action="store_true", help="skip YADE")
     parser.add_argument("--liggghts-n", type=int, default=None,
                         help="N of the LIGGGHTS compaction (default 4000, quick 500; 0: none)")
-    parser.add_argument("--rates", type=int, default=4, help="full mode: how many of the rates None, 3e-2, 1e-2, "
-                        "3e-3 to run, in that order")
+    parser.add_argument("--rates", type=int, default=4, help="full mode: how many of the rates 3e-2 (default), 1e-2, "
+                        "3e-3, None to run, in that order")
     parser.add_argument("--seed", type=int, default=1)
     args = parser.parse_args(argv)
     machine = Machine("python " + " ".join([Path(sys.argv[0]).name] + sys.argv[1:]))
     n = args.n or (1000 if args.quick else 10_000)
     if args.only_large:
         return large_only(machine, n, args)
-    rates = [None, DEFAULT_RATE, 1e-2] if args.quick else [None, DEFAULT_RATE, 1e-2, 3e-3][:args.rates]
+    rates = [DEFAULT_RATE, 1e-2, None] if args.quick else [DEFAULT_RATE, 1e-2, 3e-3, None][:args.rates]
     jam(np.ones(200), rate=0.1, seed=0)  # compile outside the timings
     rows, notes, packings = [], [], []
     for rate in rates:
@@ -287,23 +287,39 @@ def main(argv=None):
         if rate == DEFAULT_RATE:
             packings.append((f"morphopack rate {rate:g}", result.packing))
     rate_rows = list(rows)
-    poly_n = args.poly_n if args.poly_n is not None else (500 if args.quick else 2000)
-    for rate in dict.fromkeys([DEFAULT_RATE, args.poly_rate]) if poly_n else ():
-        rows.append(run_jam(poly_n, rate, args.seed, radii="lognormal:0.2")[1])
-        print(rows[-1], flush=True)
+    stem = "dense_packings_quick" if args.quick else "dense_packings"
     large = None
-    if not args.quick and args.large:
-        large = run_jam(args.large, DEFAULT_RATE, args.seed)[1]
-        rows.append(large)
-        print(large, flush=True)
+
+    def report(final=False):
+        """Write the table so far (each stage rewrites it: a stopped run keeps what it measured)."""
+        text = [f"# Dense random packings (N = {n:,}, periodic)", "", machine.line(), "", table(rows), ""]
+        text += [f"- {note}" for note in notes]
+        if large is not None:
+            text += ["", scaling(next(r for r in rate_rows if r["rate"] == DEFAULT_RATE), large)]
+        if final:
+            plots(stem, rate_rows, packings)
+            text += ["", f"Figures: {stem}_phi_rate.png (φ against the rate), {stem}_gr.png (g(r); dotted: √3·d, "
+                     "2·d)."]
+        else:
+            text += ["", "(partial: the run goes on)"]
+        write_text(RESULTS / f"{stem}.md", "\n".join(text))
+        return text
+
     binary, why = packing_generation_binary(args.packing_generation, args.cache)
     if binary:
         packing, stages, cpu = run_packing_generation(binary, n, args.seed, 1e-2)
         rows.append(measure("PackingGeneration", f"fba {stages[0]:.1f} s, then ls rate 1e-2", packing, sum(stages),
                             cpu))
         packings.append(("PackingGeneration fba + ls 1e-2", packing))
+        print(rows[-1], flush=True)
     else:
         notes.append(why)
+    report()
+    poly_n = args.poly_n if args.poly_n is not None else (500 if args.quick else 2000)
+    for rate in dict.fromkeys([DEFAULT_RATE, args.poly_rate]) if poly_n else ():
+        rows.append(run_jam(poly_n, rate, args.seed, radii="lognormal:0.2")[1])
+        print(rows[-1], flush=True)
+    report()
     if not args.no_yade:
         packing, wall, cpu = run_yade(n, args.seed)
         if packing is None:
@@ -311,6 +327,13 @@ def main(argv=None):
         else:
             rows.append(measure("YADE randomPeriPack", "frictional periodic compression", packing, wall, cpu))
             packings.append(("YADE randomPeriPack", packing))
+            print(rows[-1], flush=True)
+        report()
+    if not args.quick and args.large:
+        large = run_jam(args.large, DEFAULT_RATE, args.seed)[1]
+        rows.append(large)
+        print(large, flush=True)
+        report()
     liggghts_n = args.liggghts_n if args.liggghts_n is not None else (500 if args.quick else 4000)
     if liggghts_n:
         packing, wall, cpu = run_liggghts(liggghts_n, args.seed)
@@ -319,16 +342,8 @@ def main(argv=None):
         else:
             rows.append(measure("morphopack compact (LIGGGHTS)", "μ = 0, periodic, from RSA φ 0.30", packing, wall,
                                 cpu))
-    stem = "dense_packings_quick" if args.quick else "dense_packings"
-    plots(stem, rate_rows, packings)
-    text = [f"# Dense random packings (N = {n:,}, periodic)", "", machine.line(), "", table(rows), ""]
-    text += [f"- {note}" for note in notes]
-    if large is not None:
-        text += ["", scaling(next(r for r in rate_rows if r["rate"] == DEFAULT_RATE), large)]
-    text += ["", f"Figures: {stem}_phi_rate.png (φ against the rate), {stem}_gr.png (g(r); dotted: √3·d, 2·d)."]
-    write_text(RESULTS / f"{stem}.md", "\n".join(text))
-    print("\n".join(text))
-
+            print(rows[-1], flush=True)
+    print("\n".join(report(final=True)))
 
 if __name__ == "__main__":
     main()

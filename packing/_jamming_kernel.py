@@ -419,13 +419,16 @@ def compress_md(x, v, r, box, skin, nbr, cnt, x_ref, temperature, growth, dt, ma
 def gap_ratio(x, r, box, nbr, cnt):
     """min over listed pairs of d_ij/(r_i + r_j) and over closed faces of (centre–face distance)/r_i.
 
-    Decided on the exact rule of the API: the result is < 1 iff some pair
-    has d² < (r_i + r_j)² or some centre lies closer than r_i to a face
-    (x − r < 0 or x + r > L). The lists must hold every pair with
-    d < r_i + r_j.
+    Decided on the exact rule of the API with a margin: the result is < 1
+    iff some pair has d² < (r_i + r_j)²·(1 + 8ε) (ε = 2⁻⁵², so that a check
+    summing the three squares in another order, e.g. numpy's einsum, still
+    finds d² ≥ (r_i + r_j)²; the pair's ratio is then √(d²/that bound)) or
+    some centre lies closer than r_i to a face (x − r < 0 or x + r > L).
+    The lists must hold every pair with d < r_i + r_j.
     """
     best = np.inf
     below = np.nextafter(1.0, 0.0)
+    margin = 1.0 + 8.0 * np.finfo(np.float64).eps
     for i in range(x.shape[0]):
         for k in range(cnt[i]):
             j = nbr[i, k]
@@ -435,8 +438,9 @@ def gap_ratio(x, r, box, nbr, cnt):
                 d2 += d * d
             s = r[i] + r[j]
             q = math.sqrt(d2) / s
-            if d2 < s * s:
-                q = min(q, below)
+            bound = s * s * margin
+            if d2 < bound:
+                q = min(math.sqrt(d2 / bound), below)
             best = min(best, q)
         for a in range(3):
             if box[3, a] > 0.0:
