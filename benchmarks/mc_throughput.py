@@ -6,39 +6,45 @@ translated for ``--warmup`` sweeps (not timed), then timed for ``--sweeps``
 sweeps (kernel time only, JIT compilation excluded by a warm-up run on a tiny
 packing). The baseline (packing/reference_mc.py: 27-cell linked-list MC,
 same move rule and random stream) starts from the same warmed-up state and is
-timed for ``--baseline-sweeps`` sweeps. Single thread (NUMBA_NUM_THREADS=1).
+timed for ``--baseline-sweeps`` sweeps. Single thread.
+
+Checkerboard table (``--threads``): Metropolis with the domain-decomposed
+schedule (packing/_mc_parallel_kernel.py) at ``--parallel-sizes`` and
+``--parallel-density``, timed on 1, 2, … threads from one warmed-up state
+(same trajectory on every thread count), beside the sequential Metropolis
+schedule timed in the same run from the same start: trial moves/s, per core
+(divided by the threads), speed-up over one thread and over the sequential
+schedule.
 
 Peak memory is the tracemalloc peak while the engine is built and run (the
 numpy arrays of its state and temporaries; the FCC packing itself excluded).
 
     python benchmarks/mc_throughput.py            # full table (a few minutes)
     python benchmarks/mc_throughput.py --quick    # N = 1e4 and 1e5, p = 0.5
+    python benchmarks/mc_throughput.py --moves --parallel-sizes 1e4 1e6   # the checkerboard table only
 
 The markdown table is printed and written to benchmarks/results/mc_throughput.md.
 """
 
 from __future__ import annotations
 
+import argparse
+import copy
+import datetime
+import math
 import os
+import pickle
+import sys
+import time
+import tracemalloc
+from pathlib import Path
 
-os.environ["NUMBA_NUM_THREADS"] = "1"  # before numba is imported
-
-import argparse  # noqa: E402
-import copy  # noqa: E402
-import datetime  # noqa: E402
-import math  # noqa: E402
-import pickle  # noqa: E402
-import sys  # noqa: E402
-import time  # noqa: E402
-import tracemalloc  # noqa: E402
-from pathlib import Path  # noqa: E402
-
-import numba  # noqa: E402
-import numpy as np  # noqa: E402
+import numba
+import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from morphopack.packing.reference_mc import BaselineMC  # noqa: E402
-from _report import cpu_name, write_text  # noqa: E402
+from _report import cpu_name, markdown_table, write_text  # noqa: E402
 
 from morphopack.packing.lattice import fcc_packing  # noqa: E402
 from morphopack.packing.montecarlo import MonteCarlo  # noqa: E402
@@ -53,7 +59,14 @@ def parse_args(argv=None):
     parser.add_argument("--quick", action="store_true", help="small run: N = 1e4, 1e5 and p = 0.5, fewer sweeps")
     parser.add_argument("--sizes", type=float, nargs="+", default=[1e4, 1e5, 1e6], help="numbers of spheres N")
     parser.add_argument("--densities", type=float, nargs="+", default=[0.30, 0.50, 0.55], help="volume fractions p")
-    parser.add_argument("--moves", nargs="+", default=["paper", "metropolis"], choices=["paper", "metropolis"])
+    parser.add_argument("--moves", nargs="*", default=["paper", "metropolis"], choices=["paper", "metropolis"],
+                        help="move rules of the sequential table (none: skip it)")
+    parser.add_argument("--threads", type=int, nargs="*", default=[1, 2],
+                        help="thread counts of the checkerboard table (none: skip it; default 1 2)")
+    parser.add_argument("--parallel-sizes", type=float, nargs="+", default=[1e4, 1e6],
+                        help="numbers of spheres N of the checkerboard table (default 1e4 1e6)")
+    parser.add_argument("--parallel-density", type=float, default=0.50, help="volume fraction of that table")
+    parser.add_argument("--parallel-sweeps", type=int, default=5, help="timed sweeps per case of that table")
     parser.add_argument("--sweeps", type=float, default=10.0, help="timed engine sweeps per case (default 10)")
     parser.add_argument("--warmup", type=float, default=10.0, help="untimed sweeps from FCC first (default 10)")
     parser.add_argument("--baseline-sweeps", type=float, default=2.0, help="timed baseline sweeps (default 2)")
@@ -71,6 +84,7 @@ def parse_args(argv=None):
     if args.quick:
         args.sizes, args.densities = [1e4, 1e5], [0.50]
         args.sweeps, args.warmup, args.baseline_sweeps = 5.0, 3.0, 1.0
+        args.parallel_sizes, args.parallel_sweeps = [1e4, 1e5], 3
     return args
 
 
@@ -80,15 +94,19 @@ def warm_up_jit():
     for move in ("paper", "metropolis"):
         MonteCarlo(tiny, move=move, tune_sweeps=1 if move == "metropolis" else 0).run(2)
         BaselineMC(tiny, move=move).run_moves(100)
+    for threads in (1, 2):
+        MonteCarlo(fcc_packing(0.5, 10), move="metropolis", schedule="checkerboard", skin=0.4, threads=threads).run(2)
 
 
-def best_rate(make, moves, repeats):
+def best_rate(make, moves, repeats, threads=None):
     """Fastest of ``repeats`` timings (moves/s) of ``moves`` trial moves, each on a fresh
     copy of the same state (``make()`` returns an object with ``run_moves``), so that
-    every timing does exactly the same work; returns (rate, last copy)."""
+    every timing does exactly the same work (on ``threads`` threads if given); returns (rate, last copy)."""
     best = 0.0
     for _ in range(repeats):
         engine = make()
+        if threads is not None:
+            engine.threads = threads
         began = time.perf_counter()
         engine.run_moves(moves)
         best = max(best, moves / (time.perf_counter() - began))
@@ -126,6 +144,47 @@ def measure(n_target, density, move, args):
                 peak_mb=peak / 1e6, state_mb=state_mb, relists=relists)
 
 
+def measure_checkerboard(n_target, density, args):
+    """Rows of the checkerboard table at one N: the sequential Metropolis rate, then one row per thread count."""
+    cells = max(1, round((n_target / 4) ** (1 / 3)))
+    start = fcc_packing(density, cells)
+    n = start.n
+    moves = args.parallel_sweeps * n
+    repeats = min(20, max(2, math.ceil(args.min_moves / moves)))
+    sequential = MonteCarlo(start, move="metropolis", seed=args.seed)
+    sequential.run(args.warmup)
+    snapshot = pickle.dumps(sequential)
+    del sequential
+    seq_rate, _ = best_rate(lambda: pickle.loads(snapshot), moves, repeats)
+    warm = MonteCarlo(start, move="metropolis", seed=args.seed, schedule="checkerboard")
+    warm.run(args.warmup)
+    snapshot = pickle.dumps(warm)
+    rows, results = [], []
+    for threads in args.threads:
+        rate, timed = best_rate(lambda: pickle.loads(snapshot), moves, repeats, threads)
+        results.append(timed.centres)
+        st, before = timed.stats(), warm.stats()
+        rows.append(dict(n=n, p=density, threads=threads, rate=rate, seq_rate=seq_rate,
+                         acceptance=(st["accepted"] - before["accepted"]) / moves,
+                         outside=(st["outside_domain"] - before["outside_domain"]) / moves,
+                         domains="×".join(map(str, st["domains"])), width=st["domain_width"][0]))
+        del timed
+    same = all(np.array_equal(c, results[0]) for c in results[1:])
+    for row in rows:
+        row["rate1"], row["same"] = rows[0]["rate"] if args.threads[0] == 1 else math.nan, same
+    return rows
+
+
+def checkerboard_table(rows):
+    head = ["N", "p", "threads", "trial moves/s", "per core", "speed-up vs 1 thread", "sequential (1 thread)",
+            "vs sequential", "acceptance", "left domain", "domains (width R)", "same bits"]
+    body = [[f"{r['n']:,}", f"{r['p']:.2f}", str(r["threads"]), f"{r['rate']:.3g}",
+             f"{r['rate'] / r['threads']:.3g}", f"{r['rate'] / r['rate1']:.2f}×", f"{r['seq_rate']:.3g}",
+             f"{r['rate'] / r['seq_rate']:.2f}×", f"{r['acceptance']:.3f}", f"{100 * r['outside']:.1f} %",
+             f"{r['domains']} ({r['width']:.1f})", "yes" if r["same"] else "NO"] for r in rows]
+    return markdown_table(head, body, align="rrrrrrrrrrrl")
+
+
 def table(rows):
     head = ("| N | p | move | acceptance | engine (trial moves/s) | ns / move | baseline (trial moves/s) "
             "| speed-up | re-listed moves | peak MB (state MB) |")
@@ -156,20 +215,25 @@ def main(argv=None):
     command = "python benchmarks/mc_throughput.py " + " ".join(sys.argv[1:] if argv is None else argv)
     warm_up_jit()
     load_before = os.getloadavg()[0]
-    rows = []
-    for n in args.sizes:
+    rows, parallel_rows = [], []
+    for n in args.sizes if args.moves else []:
         for p in args.densities:
             for move in args.moves:
                 row = measure(n, p, move, args)
                 rows.append(row)
                 print(f"N={row['n']:>9,} p={p:.2f} {move:<10} {row['rate']:.3g} moves/s "
                       f"(baseline {row['base_rate']:.3g}), acceptance {row['acceptance']:.3f}", flush=True)
+    for n in args.parallel_sizes if args.threads else []:
+        for row in measure_checkerboard(n, args.parallel_density, args):
+            parallel_rows.append(row)
+            print(f"N={row['n']:>9,} p={row['p']:.2f} checkerboard T={row['threads']} {row['rate']:.3g} moves/s "
+                  f"(sequential {row['seq_rate']:.3g}), acceptance {row['acceptance']:.3f}", flush=True)
     cpu = cpu_name()
     text = "\n".join([
         "# MC translation throughput",
         "",
         f"`{command.strip()}` — {datetime.datetime.now().isoformat(timespec='seconds')}, {cpu}, "
-        f"numba {numba.__version__}, numpy {np.__version__}, NUMBA_NUM_THREADS=1; load average "
+        f"numba {numba.__version__} ({numba.threading_layer()} threads), numpy {np.__version__}; load average "
         f"{load_before:.1f} before and {os.getloadavg()[0]:.1f} after the run on {os.cpu_count()} cores "
         "(other jobs share the machine: read the numbers as lower bounds).",
         "",
@@ -181,10 +245,15 @@ def main(argv=None):
         "re-listed moves are the share of trial moves that took the cell-search path and refreshed a "
         "neighbour list. Peak MB: tracemalloc peak while the engine is built and run (state MB: its arrays).",
         "",
-        table(rows),
-        "",
-        scaling(rows),
-        "",
+        *([table(rows), "", scaling(rows), ""] if rows else []),
+        *(["## Checkerboard schedule (Metropolis, parallel)", "",
+           f"FCC start, {args.warmup:g} untimed sweeps of each schedule, then {args.parallel_sweeps} timed sweeps "
+           "from that state, best of repeats (at least 2, up to "
+           f"{args.min_moves:.3g} timed trial moves). Default step R/5 and skin. Per core: trial moves/s divided by "
+           "the threads. Sequential: the sequential Metropolis schedule (one thread) timed in the same run from "
+           "its own warm-up. Left domain: share of trial moves rejected for leaving their domain. Same bits: the "
+           "final centres of every thread count are identical.", "",
+           checkerboard_table(parallel_rows), ""] if parallel_rows else []),
     ])
     print()
     print(text)

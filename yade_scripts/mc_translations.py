@@ -48,6 +48,8 @@ step              translation length (length unit); None: MonteCarlo's default
                   (must be None for 'event-chain')
 chain_length      'event-chain' only: mean chain length in units of the mean
                   radius; None: MonteCarlo's default
+schedule          'sequential' or 'checkerboard' (metropolis; whole sweeps, so
+                  sweeps and sweeps_per_call whole numbers), as MonteCarlo
 repeats           repetitions of an accepted 'paper' translation
 seed              seed of the MC random stream (same seed, same result)
 target_acceptance acceptance aimed at when tuning the step
@@ -113,6 +115,7 @@ readParamsFromTable(
     tune_sweeps=0,
     skin=None,
     chain_length=None,
+    schedule='sequential',
     record_every=0,
     out_dir='out/mc_translations',
 )
@@ -120,7 +123,8 @@ from yade.params import table
 
 PARAMETER_NAMES = (
     'packing_file', 'density', 'cells', 'radius', 'sweeps', 'sweeps_per_call', 'move', 'step',
-    'repeats', 'seed', 'target_acceptance', 'tune_sweeps', 'skin', 'chain_length', 'record_every', 'out_dir',
+    'repeats', 'seed', 'target_acceptance', 'tune_sweeps', 'skin', 'chain_length', 'schedule', 'record_every',
+    'out_dir',
 )
 parameters = {name: getattr(table, name) for name in PARAMETER_NAMES}
 
@@ -160,6 +164,7 @@ mc = MonteCarlo(
     tune_sweeps=table.tune_sweeps,
     skin=table.skin,
     chain_length=table.chain_length,
+    schedule=table.schedule,
 )
 
 # ------------------------------------------------------------------ scene

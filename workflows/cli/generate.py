@@ -9,8 +9,8 @@ from morphopack.analysis.resources import check_memory, sphere_bytes
 from morphopack.packing.errors import InputError
 from morphopack.packing.lattice import MAX_DENSITY
 from morphopack.workflows.cli.arguments import add_checkpoint_arguments, checkpoint_interval, settings_from_args
-from morphopack.workflows.pipelines.generate import (ENGINES, METHODS, MOVES, GenerateSettings, expected_spheres,
-                                                    generate)
+from morphopack.workflows.pipelines.generate import (ENGINES, METHODS, MOVES, SCHEDULES, GenerateSettings,
+                                                    expected_spheres, generate)
 from morphopack.workflows.pipelines.options import from_dict
 from morphopack.workflows.runtime import checkpoint
 from morphopack.workflows.runtime.package_data import expand_data
@@ -44,6 +44,15 @@ def add_arguments(parser) -> None:
                         "--repeats times while accepted (Delarue & Jeulin; biased toward contacts, Z +90%% off "
                         "Carnahan-Starling); event-chain: rejection-free chains along x, y, z (Bernard, Krauth & "
                         "Wilson 2009; samples hard-sphere equilibrium, fastest in dense fluids)")
+    parser.add_argument("--schedule", default=DEFAULTS.schedule, choices=SCHEDULES,
+                        help="order of the trial moves: checkerboard (metropolis only; the default for it): every "
+                        "sweep the box is cut into domains of eight colours, shifted at random, and the domains of "
+                        "a colour move in parallel, a move leaving its domain rejected; the result depends on the "
+                        "seed only, not on --threads; whole sweeps only. sequential (the default for paper and "
+                        "event-chain): one random sphere of the whole box after another, on one thread")
+    parser.add_argument("--threads", type=int, default=DEFAULTS.threads, metavar="T",
+                        help="threads of the checkerboard schedule (default: all cores); changes the speed, never "
+                        "the result (a resumed run may take another value)")
     parser.add_argument("--chain-length", type=float, default=DEFAULTS.chain_length, metavar="L",
                         help="event-chain: mean chain length in units of the mean radius (uniform in [0, 2L); "
                         "default 4; decorrelation per CPU second is flat from 1 to 30 R at p = 0.50, benchmarks/event_chain.py); "
@@ -99,6 +108,9 @@ def resume_settings(args, state) -> GenerateSettings:
     saved = from_dict(GenerateSettings, state["settings"])
     defaults = GenerateSettings()
     for name in GenerateSettings.__dataclass_fields__:
+        if name == "threads":  # speed only: this run's own choice
+            saved.threads = args.threads
+            continue
         value = getattr(args, name, None)
         if value is not None and value != getattr(defaults, name) and value != getattr(saved, name):
             raise InputError(f"--resume {args.resume}: the run's --{name.replace('_', '-')} is "

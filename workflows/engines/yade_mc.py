@@ -48,6 +48,7 @@ def run_mc_in_yade(
     target_acceptance=None,
     skin=None,
     chain_length=None,
+    schedule=None,
     record_every=None,
     yade="yade",
     timeout=None,
@@ -66,7 +67,7 @@ def run_mc_in_yade(
         Initial packing, periodic on all three axes or on none.
     sweeps : float
         Sweeps to run (1 sweep = N trial moves), ≥ 0.
-    move, step, repeats, seed, tune_sweeps, target_acceptance, skin, chain_length
+    move, step, repeats, seed, tune_sweeps, target_acceptance, skin, chain_length, schedule
         As for :class:`packing.montecarlo.MonteCarlo`. A parameter given as
         None is left out of the table and keeps the script's default (those
         of MonteCarlo: step and skin automatic, target_acceptance 0.4).
@@ -113,6 +114,7 @@ def run_mc_in_yade(
         "tune_sweeps": tune_sweeps,
         "skin": skin,
         "chain_length": chain_length,
+        "schedule": schedule,
         "record_every": record_every,
         "out_dir": ".",
     }

@@ -29,7 +29,7 @@ from morphopack.packing.errors import InputError
 from morphopack.packing.jamming import DEFAULT_RATE, jam
 from morphopack.packing.lattice import cells_for_count, check_density, fcc_packing, fcc_with_deletion
 from morphopack.packing.model import Packing
-from morphopack.packing.montecarlo import MonteCarlo
+from morphopack.packing.montecarlo import CHECKERBOARD, SCHEDULES, SEQUENTIAL, MonteCarlo
 from morphopack.packing.radii import parse_distribution
 from morphopack.packing.rsa import random_sequential_addition
 
@@ -41,6 +41,7 @@ from morphopack.analysis.resources import check_memory, sphere_bytes
 from morphopack.workflows.engines.launch import find_binary
 from morphopack.workflows.runtime import checkpoint
 from morphopack.workflows.runtime.checkpoint import EVERY, Checkpointer, CheckpointProgress
+from morphopack.workflows.studies.tracking import track_marks
 
 
 METHODS = ("fcc", "fcc-delete", "rsa", "jam")
@@ -64,6 +65,10 @@ class GenerateSettings:
     from_density: float | None = None
     sweeps: float | None = None
     move: str = "metropolis"
+    #: None: checkerboard for metropolis (parallel, the same result on any thread count), else sequential
+    schedule: str | None = None
+    #: threads of the checkerboard schedule; None: all cores (numba's threads). Speed only, never the result
+    threads: int | None = None
     step: float | None = None
     chain_length: float | None = None
     repeats: int = 10
@@ -87,6 +92,10 @@ class GenerateSettings:
         _choice("method", self.method, METHODS)
         _choice("move", self.move, MOVES)
         _choice("engine", self.engine, ENGINES)
+        if self.schedule is not None:
+            _choice("schedule", self.schedule, SCHEDULES)
+        if self.threads is not None and not (isinstance(self.threads, int) and self.threads >= 1):
+            raise InputError(f"--threads must be an integer >= 1, got {self.threads!r}")
         if self.start is not None:
             given = [f"--{name.replace('_', '-')}" for name in ("density", "cells", "n", "from_density")
                      if getattr(self, name) is not None]
@@ -146,6 +155,16 @@ class GenerateSettings:
             _positive("track-every", self.track_every)
             if self.engine != "embedded":
                 raise InputError("--track-every needs --engine embedded")
+        if self.track_every is not None:
+            track_marks(mc_sweeps(self), self.track_every)  # its own limits first
+        if mc_schedule(self) == CHECKERBOARD:
+            if self.move != "metropolis":
+                raise InputError(f"--schedule {CHECKERBOARD} applies to --move metropolis")
+            for name, value in (("sweeps", self.sweeps), ("track-every", self.track_every),
+                                ("sweeps-per-call", self.sweeps_per_call if self.engine == "yade" else None)):
+                if value is not None and not (math.isfinite(value) and value == int(value)):
+                    raise InputError(f"--{name} must be a whole number of sweeps with --schedule {CHECKERBOARD} "
+                                     f"(got {value!r}; --schedule {SEQUENTIAL} takes fractions)")
 
 
 def initial_packing(settings: GenerateSettings) -> Packing:
@@ -273,10 +292,18 @@ def tune_sweeps(settings: GenerateSettings) -> int:
     return min(20, int(mc_sweeps(settings) // 5)) if settings.move == "metropolis" else 0
 
 
+def mc_schedule(settings: GenerateSettings) -> str:
+    """Move schedule: as given, else checkerboard for metropolis and sequential for the other moves."""
+    if settings.schedule is not None:
+        return settings.schedule
+    return CHECKERBOARD if settings.move == "metropolis" else SEQUENTIAL
+
+
 def mc_options(settings: GenerateSettings) -> dict:
-    """Keyword arguments of :class:`packing.montecarlo.MonteCarlo` for ``settings``."""
+    """Keyword arguments of :class:`packing.montecarlo.MonteCarlo` for ``settings`` (threads aside)."""
     options = dict(
         move=settings.move,
+        schedule=mc_schedule(settings),
         step=settings.step,
         repeats=settings.repeats,
         seed=settings.seed,
@@ -322,12 +349,13 @@ def generate(settings: GenerateSettings, out_dir, progress=True, checkpoint_ever
         find_binary("yade")  # before anything is written
     if resume is None:
         start, start_record = hard_sphere_start(settings, workdir=Path(out_dir) / "yade" / "jam")
-        engine = MonteCarlo(start, **mc_options(settings))  # validates the start state
+        engine = MonteCarlo(start, **mc_options(settings), threads=settings.threads)  # validates the start
         state = {"settings": asdict(settings), "engine": engine, "start": start, "start_record": start_record,
                  "wall": 0.0, "history": None, "track": None}
     else:
         state = resume
         start, start_record, engine = state["start"], state["start_record"], state["engine"]
+        engine.threads = settings.threads  # this machine's choice: the result does not depend on it
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     checkpointer = Checkpointer(out, "generate", checkpoint_every,
@@ -397,8 +425,6 @@ def _run_tracked(engine: MonteCarlo, settings, state, checkpointer, snapshot, pr
     """``--track-every``: C_c and Q6 records, resumable at any chunk (:func:`workflows.checkpoint.run_tracked`)."""
     from tqdm import tqdm
 
-    from morphopack.workflows.studies.tracking import track_marks
-
     marks = track_marks(mc_sweeps(settings), settings.track_every)
     total = round(float(marks[-1]) * engine.stats()["n"])
     with tqdm(total=total, initial=engine.trial_moves, unit="move", unit_scale=True, disable=not progress,
@@ -421,6 +447,7 @@ def run_record(settings, start, final, stats, wall, report) -> dict:
         "from_density": settings.from_density,
         "initial_n": start.n,
         "move": settings.move,
+        "schedule": mc_schedule(settings),
         "sweeps": mc_sweeps(settings),
         "step": stats.get("step"),
         "seed": settings.seed,
