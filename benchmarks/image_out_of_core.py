@@ -38,6 +38,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import resource
 import shutil
 import subprocess
@@ -183,7 +184,7 @@ def main(argv=None) -> int:
             dtype = CASES[n]
             path = folder / f"image{n}.npy"
             spheres, made = prepare(path, n, dtype)
-            load = __import__("os").getloadavg()[0]
+            load = os.getloadavg()[0]
             chunked = run_stage(path, "chunked", args.separate, chunks, folder / "chunked.npz")
             memory = run_stage(path, "memory", args.separate, chunks, folder / "memory.npz") if n in in_memory else None
             agree = "–"
@@ -195,23 +196,29 @@ def main(argv=None) -> int:
             ratio = (f"{chunked['wall'] / memory['wall']:.2f} / {chunked['peak_mb'] / memory['peak_mb']:.2f}"
                      if memory else "–")
             rows.append([f"{n}³ {dtype}, {spheres} spheres, load {load:.1f}", f"{chunks}³ + halo {HALO}",
-                         f"{chunked['wall']:.1f}", f"{chunked['peak_mb']:.0f}", chunked["grains"],
-                         f"{memory['wall']:.1f}" if memory else "–", f"{memory['peak_mb']:.0f}" if memory else "–",
-                         ratio, agree, f"{made:.0f}"])
-            print(rows[-1], flush=True)
+                         f"{chunked['wall']:.1f}", f"{chunked['cpu']:.1f}", f"{chunked['peak_mb']:.0f}",
+                         chunked["grains"], f"{memory['wall']:.1f}" if memory else "–",
+                         f"{memory['peak_mb']:.0f}" if memory else "–", ratio, agree, f"{made:.0f}"])
             path.unlink()
+            report(output, machine, args.separate, rows)  # after every case: a long run keeps what it measured
     finally:
         shutil.rmtree(folder, ignore_errors=True)
-    table = markdown_table(["image", "chunks", "chunked wall (s)", "chunked peak (MB)", "grains found",
-                            "in-memory wall (s)", "in-memory peak (MB)", "chunked / in memory, wall / peak",
-                            "agreement", "image written (s)"], rows, align="llrrrrrrlr")
-    text = "\n".join([f"# Out-of-core segmentation ({args.separate}): chunks on Dask against in memory", "",
+    return 0
+
+
+def report(output, machine, separate, rows):
+    """Write and print the results so far."""
+    table = markdown_table(["image", "chunks", "chunked wall (s)", "chunked CPU (s)", "chunked peak (MB)",
+                            "grains found", "in-memory wall (s)", "in-memory peak (MB)",
+                            "chunked / in memory, wall / peak", "agreement", "image written (s)"], rows,
+                           align="llrrrrrrrlr")
+    text = "\n".join([f"# Out-of-core segmentation ({separate}): chunks on Dask against in memory", "",
                       machine.line(), "", __doc__.split("\n\n")[1].replace("\n", " "), "", table, "",
                       "Peak = ru_maxrss of the run's process (MB), the resident pages of the memory-mapped image "
-                      "included. Targets: 1024³ uint16 at most 6 GB; 2048³ within the machine's 24 GiB.", ""])
+                      "included; CPU = the run's process CPU time. Targets: 1024³ uint16 at most 6 GB; 2048³ within "
+                      "the machine's 24 GiB.", ""])
     write_text(output, text)
-    print(text)
-    return 0
+    print(text, flush=True)
 
 
 if __name__ == "__main__":

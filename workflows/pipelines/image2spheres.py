@@ -21,6 +21,12 @@ transform watershed; :mod:`analysis.segmentation`) and writes into DIR:
                                grains), every segmentation parameter, timings
 =============================  ====================================================
 
+With ``--labels`` the label image is written too (``labels.tif``). With
+``--chunks C`` the image is segmented out of core, in chunks of C³ voxels on
+Dask (:mod:`morphopack.analysis.chunked_segmentation`; ``--scheduler`` for a
+Dask cluster): the same grains, and ``labels.npy`` (int32, memory-mapped,
+written chunk by chunk) for the label image.
+
 :class:`~morphopack.workflows.pipelines.options.StructureInput` lets other
 pipelines (``measure``, ``reconstruct``) take an image wherever they take a packing.
 """
