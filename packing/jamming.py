@@ -18,7 +18,9 @@ Protocol (:func:`jam`)
        stops when the compressibility factor Z = P·V/(N·k_B·T) reaches 100:
        the fluid has fallen out of equilibrium and is near its jamming basin.
        A slower rate gives the fluid time to rearrange and a denser packing,
-       until monodisperse spheres crystallise (rate ≲ 3·10⁻³, Q6 rising).
+       until monodisperse spheres crystallise (measured at N = 10⁴: φ =
+       0.643, 0.6455, 0.648 at 3·10⁻², 10⁻², 3·10⁻³, Q6 ≤ 0.021; lognormal
+       radii of σ/⟨R⟩ = 0.2 at N = 2000: 0.654 and 0.661 at 3·10⁻², 10⁻³).
        ``rate=None`` skips this step: an infinitely fast quench from the
        Poisson start at φ₀ = 0.64 (O'Hern, Silbert, Liu & Nagel 2003).
     3. **Jamming point.** Energy minimisation by FIRE (Bitzek, Koskinen,
@@ -335,9 +337,9 @@ def jam(radii, *, periodic=(True, True, True), rate=DEFAULT_RATE, target_density
         Periodic axes; the others are closed by flat faces.
     rate : float or None
         Lubachevsky–Stillinger compression rate of the thermal run (module
-        docstring): default 10⁻² (random close packing, φ ≈ 0.64 for equal
-        spheres); 10⁻³ is denser; None quenches the Poisson start at once
-        (fastest, loosest).
+        docstring): default 3·10⁻² (random close packing, φ ≈ 0.643 for
+        equal spheres); slower is denser and costs time ∝ 1/rate; None
+        quenches the Poisson start at once (loosest).
     target_density : float, optional
         Stop at this volume fraction if the packing is not jammed below it.
     seed : int

@@ -112,3 +112,12 @@ def test_bad_inputs_are_one_line_input_errors(kwargs):
 def test_too_few_spheres_for_the_periodic_box():
     with pytest.raises(InputError):
         jam(np.ones(5))
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_touching_pairs_pass_the_independent_check(seed):
+    # the exact shrink leaves touching pairs; the k-d tree check sums d² in another order and must agree
+    result = jam(np.ones(300), rate=None, seed=seed)
+    report = check_overlaps(result.packing)
+    assert report.ok and report.min_gap >= 0.0
+    assert result.min_gap_ratio >= 1.0
