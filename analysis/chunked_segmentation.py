@@ -55,6 +55,7 @@ from __future__ import annotations
 
 import functools
 import math
+import os
 import time
 from dataclasses import dataclass, field
 
@@ -412,13 +413,15 @@ def _shortfall(boxes, size, cut_low, cut_high, reach, neighbours=True) -> int:
 
 
 # ------------------------------------------------------------------ pipeline
-def chunked_bytes(shape, dtype, chunks, halo, workers=2) -> float:
+def chunked_bytes(shape, dtype, chunks, halo, workers=None) -> float:
     """Estimated peak bytes of a chunked segmentation.
 
-    ``workers`` blocks of (c + 2H)³ voxels at the image's bytes plus
+    ``workers`` (default one per core: the threads of Dask's local
+    scheduler) blocks of (c + 2H)³ voxels at the image's bytes plus
     :data:`BYTES_PER_BLOCK_VOXEL` each, plus the image chunks of two layers of
     the chunk grid kept for the halos of their neighbours.
     """
+    workers = (os.cpu_count() or 1) if workers is None else workers
     edge = [min(n, chunks + 2 * halo) for n in shape]
     item = np.dtype(dtype).itemsize
     block = math.prod(float(e) for e in edge) * (item + BYTES_PER_BLOCK_VOXEL)

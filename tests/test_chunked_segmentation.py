@@ -7,6 +7,7 @@ import json
 import numpy as np
 import pytest
 
+from morphopack.analysis import chunked_segmentation
 from morphopack.analysis.chunked_segmentation import chunked_bytes, segment_chunked
 from morphopack.analysis.formats import read_packing
 from morphopack.analysis.grain_shapes import sphericity
@@ -89,10 +90,10 @@ def test_chunked_options_are_checked(small, tmp_path):
 
 def test_chunked_memory_estimate_scales_with_blocks():
     """The estimate grows with the block (chunk + 2 halo), far below the in-memory one for large images."""
-    small_blocks = chunked_bytes((1024,) * 3, "uint16", 128, 32)
-    large_blocks = chunked_bytes((1024,) * 3, "uint16", 256, 32)
+    small_blocks = chunked_bytes((1024,) * 3, "uint16", 128, 32, workers=2)
+    large_blocks = chunked_bytes((1024,) * 3, "uint16", 256, 32, workers=2)
     assert small_blocks < large_blocks < image_bytes((1024,) * 3, "uint16") / 4
-    assert chunked_bytes((2048,) * 3, "uint8", 128, 40) < 24 * 2**30 < image_bytes((2048,) * 3, "uint8")
+    assert chunked_bytes((2048,) * 3, "uint8", 128, 40, workers=2) < 24 * 2**30 < image_bytes((2048,) * 3, "uint8")
 
 
 def touching_spheres(path, n, radius, seed=5):
@@ -161,8 +162,9 @@ def test_structure_input_chunks_equal_in_memory(small):
 
 
 def test_memory_guard_uses_the_chunked_estimate(monkeypatch, tmp_path):
-    """A 2048³ uint8 image is refused in memory within 24 GiB and accepted in chunks of 128³."""
+    """A 2048³ uint8 image is refused in memory within 24 GiB and accepted in chunks of 128³ (2 threads)."""
     monkeypatch.setenv("MORPHOPACK_MEMORY", "24G")
+    monkeypatch.setattr(chunked_segmentation.os, "cpu_count", lambda: 2)
     reading = ImageOptions(raw_shape=(2048, 2048, 2048), raw_dtype="uint8")
     with pytest.raises(InputError, match="needs about"):
         check_image(tmp_path / "big.raw", reading, "segmenting", SegmentationOptions())
