@@ -14,7 +14,7 @@ image with Otsu's threshold and ``--separate`` (default ``none``: plain
 6-connected labelling, the grains do not touch; ``watershed`` also works):
 
 * out of core: :func:`morphopack.analysis.chunked_segmentation.segment_chunked`
-  in chunks of ``--chunks`` voxels (default 256) with a halo of 32 voxels
+  in chunks of ``--chunks`` voxels (default 256 at 1024³, 512 at 2048³) with a halo of 32 voxels
   (more than the largest grain diameter) on Dask's local threaded scheduler,
   grain sphericity left out (the marching cubes cost the same per grain in
   both runs);
@@ -54,8 +54,8 @@ sys.path.insert(0, str(ROOT))
 
 from _report import Machine, markdown_table, write_text  # noqa: E402
 
-#: voxels per edge → voxel type of the case
-CASES = {256: "uint16", 1024: "uint16", 2048: "uint8"}
+#: voxels per edge → (voxel type, default chunk edge) of the case
+CASES = {256: ("uint16", 128), 1024: ("uint16", 256), 2048: ("uint8", 512)}
 RADIUS = 12.0
 HALO = 32
 SLAB = 64
@@ -161,18 +161,18 @@ def main(argv=None) -> int:
     parser.add_argument("--sizes", default=None, help="comma-separated edges among 256, 1024, 2048 (default 1024,2048)")
     parser.add_argument("--in-memory", default="256,1024", help="sizes also segmented in memory")
     parser.add_argument("--separate", default="none", choices=("none", "erode", "watershed"))
-    parser.add_argument("--chunks", type=int, default=256, help="chunk edge, voxels")
+    parser.add_argument("--chunks", type=int, default=None,
+                        help="chunk edge, voxels (default 128 at 256³, 256 at 1024³, 512 at 2048³)")
     parser.add_argument("--output", type=Path, default=None)
     parser.add_argument("--stage", choices=("chunked", "memory"), help=argparse.SUPPRESS)
     parser.add_argument("--image", type=Path, help=argparse.SUPPRESS)
     parser.add_argument("--out", type=Path, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.stage:
-        stage(args.image, args.stage, args.separate, args.chunks, args.out)
+        stage(args.image, args.stage, args.separate, args.chunks or 256, args.out)
         return 0
     sizes = [256] if args.quick else [int(s) for s in (args.sizes or "1024,2048").split(",")]
     in_memory = {int(s) for s in args.in_memory.split(",") if s}
-    chunks = min(args.chunks, 128) if args.quick else args.chunks
     name = "image_out_of_core" + ("_quick" if args.quick else "")
     output = args.output or ROOT / "benchmarks" / "results" / f"{name}.md"
     command = "python benchmarks/image_out_of_core.py" + (" " + " ".join(argv if argv is not None else sys.argv[1:]))
@@ -181,7 +181,8 @@ def main(argv=None) -> int:
     folder = scratch_folder()
     try:
         for n in sizes:
-            dtype = CASES[n]
+            dtype, chunks = CASES[n]
+            chunks = args.chunks or chunks
             path = folder / f"image{n}.npy"
             spheres, made = prepare(path, n, dtype)
             load = os.getloadavg()[0]
