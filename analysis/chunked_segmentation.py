@@ -93,19 +93,21 @@ class ImageSource:
     @property
     def image(self):
         """The :class:`~analysis.images.VoxelImage` (memory-mapped where the format allows)."""
-        return _open(self.path, self.options) if self._cached else read_image(self.path, **dict(self.options))
+        if self._header[2]:
+            return read_image(self.path, **dict(self.options))
+        return _open(self.path, self.options, _stamp(self.path))
 
     @property
-    def _cached(self) -> bool:
-        return not _header(self.path, self.options)[2]
+    def _header(self):
+        return _header(self.path, self.options, _stamp(self.path))
 
     @property
     def shape(self):
-        return _header(self.path, self.options)[0]
+        return self._header[0]
 
     @property
     def dtype(self):
-        return _header(self.path, self.options)[1]
+        return self._header[1]
 
     @property
     def ndim(self):
@@ -118,15 +120,21 @@ class ImageSource:
         return out
 
 
+def _stamp(path):
+    """(modification time, size) of a file or folder: a changed file is read again."""
+    info = os.stat(path)
+    return info.st_mtime_ns, info.st_size
+
+
 @functools.lru_cache(maxsize=4)
-def _header(path, options):
+def _header(path, options, stamp):
     """(shape, dtype, memory-mapped) of an image."""
     data = read_image(path, **dict(options)).data
     return tuple(int(s) for s in data.shape), data.dtype, isinstance(data, np.memmap)
 
 
 @functools.lru_cache(maxsize=2)
-def _open(path, options):
+def _open(path, options, stamp):
     """An image that cannot be memory-mapped, read once per process."""
     return read_image(path, **dict(options))
 
