@@ -9,7 +9,9 @@ when the estimate exceeds the available memory:
   voxels × (voxel bytes + 16 working bytes: mask, int32 labels, float32
   distance or blur), from the header only (TIFF pages, .npy header, raw
   ``--raw-shape``/``--raw-dtype`` or sidecar, VTK ``WholeExtent``, a folder:
-  slices × first slice);
+  slices × first slice); with ``--chunks``, the blocks being segmented and the
+  chunks Dask keeps for their halos instead
+  (:func:`morphopack.analysis.chunked_segmentation.chunked_bytes`);
 * ``voxelize``: the box over ``--voxel-size`` × (image bytes + 16);
 * ``measure --two-point`` with ``--hmax``/``--dh``: the lag arrays
   (:func:`analysis.resources.lag_bytes`);
