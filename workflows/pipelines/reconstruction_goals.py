@@ -8,7 +8,11 @@ r"""The figures a reconstruction is judged by, against its goals (``run.json`` `
 * **g(r)**: RMS = √(mean_r (g_sim(r) − g_ref(r))²) over the bins of
   [0, r_max], r_max = :data:`G_RANGE`·R̄ (at most 0.45 of the shortest
   periodic edge), :data:`G_BINS` bins (``analysis.order.radial_distribution``;
-  minus-sampling in the reference's region for non-periodic data). Reported.
+  minus-sampling in the reference's region for non-periodic data). Reported,
+  and beyond the contact peak (r ≥ :data:`CONTACT_END`·2R̄), where
+  measurement noise does not enter: measured centres smear the contact
+  peak (Finney's: g ≈ 24 at contact in bins of R/50) that a hard-sphere
+  packing near jamming has as a near-delta (g ≈ 40 there).
 * **B(h)**: the RMS difference along x, y, z of the report
   (``workflows.pipelines.reconstruction_report``), averaged. Reported.
 * **Q6** (global, 12 neighbours): goal Q6 ≤ :data:`Q6_GOAL` (a random
@@ -39,6 +43,8 @@ DENSITY_GOAL = 0.005
 #: g(r) range (mean radii) and bins.
 G_RANGE = 5.0
 G_BINS = 250
+#: Start of the g(r) range "beyond the contact peak", in mean diameters.
+CONTACT_END = 1.05
 
 
 def report_settings(settings):
@@ -63,7 +69,10 @@ def g_rms(reference_packing, simulated, region) -> dict:
     r, g_ref = radial_distribution(reference_packing, r_max, G_BINS,
                                    region=None if np.all(reference_packing.periodic) else region)
     _, g_sim = radial_distribution(simulated, r_max, G_BINS)
+    beyond = r >= CONTACT_END * 2.0 * float(reference_packing.radii.mean())
     return {"r_max": r_max, "bins": G_BINS, "rms": float(np.sqrt(np.mean((g_sim - g_ref) ** 2))),
+            "rms_beyond_contact": float(np.sqrt(np.mean((g_sim[beyond] - g_ref[beyond]) ** 2))) if beyond.any()
+            else None,
             "peak_reference": float(g_ref.max()), "peak_simulation": float(g_sim.max())}
 
 
@@ -100,7 +109,10 @@ def markdown(figures) -> str:
              f"| Q6 | {f(figures['q6'], 3)} | ≤ {Q6_GOAL:g} | {mark('q6')} |",
              f"| density | {f(figures['density_simulation'])} (reference {f(figures['density_reference'])}, "
              f"difference {f(figures['density_difference'], 2)}) | within {DENSITY_GOAL:g} | {mark('density')} |",
-             f"| RMS(g − g_ref) | {'–' if g is None else f(g['rms'], 3)} | reported (0 … {'–' if g is None else f(g['r_max'], 3)}) | |",
+             f"| RMS(g − g_ref) | {'–' if g is None else f(g['rms'], 3)} | reported (0 … "
+             f"{'–' if g is None else f(g['r_max'], 3)}) | |",
+             f"| RMS(g − g_ref) beyond contact | {'–' if g is None else f(g['rms_beyond_contact'], 3)} | reported "
+             f"(r ≥ {2 * CONTACT_END:g} R̄) | |",
              f"| RMS(B − B_ref) | {f(figures['B_rms'], 3)} | reported (mean over x, y, z) | |", ""]
     if floor is None:
         lines += ["Noise floor not measured (run with --noise-floor).", ""]
