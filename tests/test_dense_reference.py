@@ -1,14 +1,18 @@
 """References measured in a ball: the mask of voxels inside it, counts, density, the simulation cube, names."""
 
+import json
 import math
 
 import numpy as np
 import pytest
 
+from morphopack.analysis.formats import read_packing, write_packing
 from morphopack.analysis.histograms import window_specs
+from morphopack.analysis.overlap import check_overlaps
 from morphopack.analysis.twopoint import auto_ball_region
 from morphopack.packing.errors import InputError
 from morphopack.packing.model import Packing
+from morphopack.workflows.cli import main
 from morphopack.workflows.pipelines.dense_reference import (MASK_VOXEL, ball_mask, ball_reference,
                                                             load_ball_reference, reference_path)
 from morphopack.workflows.pipelines.reconstruct import ReconstructSettings
@@ -79,3 +83,19 @@ def test_settings_accept_ball_and_refuse_other_words():
         ReconstructSettings(reference="FINNEY", region="sphere").validate()
     with pytest.raises(InputError, match="YADE"):
         ReconstructSettings(reference="FINNEY", region="ball", engine="yade").validate()
+
+
+def test_cli_reconstructs_measured_data_in_their_ball(tmp_path, capsys):
+    """Finney's centres within 6 R of the middle (measured, overlapping): jammed start, density kept, hard spheres."""
+    finney = read_packing(finney_packing())
+    core = finney.subset(np.linalg.norm(finney.centres - finney.centres.mean(axis=0), axis=1) <= 6.0)
+    write_packing(core, tmp_path / "core.csv")
+    code = main(["reconstruct", "--reference", str(tmp_path / "core.csv"), "--region", "ball", "--windows",
+                 "2x2x4@1", "--steps", "2000", "--no-report", "--no-progress", "-o", str(tmp_path / "out")])
+    assert code == 0
+    assert "overlapping pairs" in capsys.readouterr().err  # the reference is used as measured, with a warning
+    record = json.loads((tmp_path / "out" / "run.json").read_text())
+    assert record["start"]["choice"]["used"] == "jam" and record["reference"]["measured_in"]["ball_radius"] > 4
+    final = read_packing(tmp_path / "out" / "packing.txt")
+    assert abs(final.volume_fraction - record["reference"]["density"]) <= 0.005
+    assert np.all(final.periodic) and check_overlaps(final).ok
