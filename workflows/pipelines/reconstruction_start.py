@@ -56,6 +56,9 @@ JAM_RANGE = 3.0
 #: Compressions tried in turn until one reaches the target: (Lubachevsky–Stillinger rate, seed offset).
 #: A slower compression jams denser (and, below ~3·10⁻³, starts to crystallise equal spheres).
 JAM_ATTEMPTS = ((DEFAULT_RATE, 0), (DEFAULT_RATE / 3.0, 0), (DEFAULT_RATE / 3.0, 1000), (DEFAULT_RATE / 10.0, 0))
+#: Shortfall of the first jam below the target beyond which slower compressions are not tried (they gain
+#: about 0.01 in φ_J for equal spheres: 0.6440 → 0.6456 from rate 3·10⁻² to 10⁻², benchmarks/results/dense_packings.md).
+RETRY_WINDOW = 0.01
 #: Relative tolerance on the edges of a cubic box.
 _CUBE_TOLERANCE = 1e-9
 
@@ -105,7 +108,8 @@ def jammed_start(radii, lo, hi, periodic, density, seed) -> tuple:
     returns the jammed packing it reached (denser or looser than the target).
     A looser one is tried again with the slower compressions of
     :data:`JAM_ATTEMPTS` (denser jamming points) until one is not looser
-    (else the densest is kept). A denser packing is dilated about its corner (centres × λ, λ³ = p_jam / p,
+    (else the densest is kept), unless the first falls short by more than
+    :data:`RETRY_WINDOW` (a target no compression rate reaches). A denser packing is dilated about its corner (centres × λ, λ³ = p_jam / p,
     radii kept: every gap grows, so it stays hard), which also maps its cube
     onto the simulation box; a looser one (the target is not reachable) keeps
     its own, larger cube and a warning says so. The box then grows by a few
@@ -134,7 +138,7 @@ def jammed_start(radii, lo, hi, periodic, density, seed) -> tuple:
                          "wall_time_s": trial.wall_time})
         if result is None or trial.density > result.density:
             result = trial
-        if trial.density >= density * (1.0 - 1e-12):
+        if trial.density >= density * (1.0 - 1e-12) or density - attempts[0]["density"] > RETRY_WINDOW:
             break
     jammed = result.packing
     own_edge = float(jammed.box_size.max())
