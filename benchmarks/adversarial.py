@@ -138,7 +138,8 @@ def main(argv=None):
              f"{sum(total[k] for k in KINDS)} cases in {time.perf_counter() - began:.0f} s, at most {args.limit:g} s each; "
              "every command's options drawn from its own parser (extreme numbers, odd paths, free text). "
              "clean: status 0 or 2 with one line and nothing left over; exit 0: the clean cases that ran to the end "
-             "(the others were refused in one line).", "",
+             "(the others were refused in one line); compact and study run their own checks up to the launch of "
+             "the engine or study (exit 0: it would start).", "",
              markdown_table(["command", "cases", *KINDS, "clean fraction", "exit 0"], rows,
                             align="l" + "r" * (len(KINDS) + 3)),
              ""]
