@@ -51,6 +51,7 @@ from morphopack.packing.montecarlo import MonteCarlo  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results" / "mc_throughput.md"
 QUICK_RESULTS = RESULTS.with_name("mc_throughput_quick.md")
+CHECKERBOARD_RESULTS = RESULTS.with_name("mc_throughput_checkerboard.md")
 
 
 def parse_args(argv=None):
@@ -77,10 +78,11 @@ def parse_args(argv=None):
                              "a quarter of it for the baseline)")
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--out", type=Path, default=None,
-                        help=f"markdown output (default {RESULTS}; with --quick {QUICK_RESULTS})")
+                        help=f"markdown output (default {RESULTS}; with --quick {QUICK_RESULTS}; the checkerboard "
+                        f"table alone, --moves with no rule, {CHECKERBOARD_RESULTS})")
     args = parser.parse_args(argv)
     if args.out is None:
-        args.out = QUICK_RESULTS if args.quick else RESULTS
+        args.out = QUICK_RESULTS if args.quick else RESULTS if args.moves else CHECKERBOARD_RESULTS
     if args.quick:
         args.sizes, args.densities = [1e4, 1e5], [0.50]
         args.sweeps, args.warmup, args.baseline_sweeps = 5.0, 3.0, 1.0
@@ -98,18 +100,22 @@ def warm_up_jit():
         MonteCarlo(fcc_packing(0.5, 10), move="metropolis", schedule="checkerboard", skin=0.4, threads=threads).run(2)
 
 
-def best_rate(make, moves, repeats, threads=None):
+def best_rate(make, moves, repeats, threads=None, cpu=None):
     """Fastest of ``repeats`` timings (moves/s) of ``moves`` trial moves, each on a fresh
     copy of the same state (``make()`` returns an object with ``run_moves``), so that
-    every timing does exactly the same work (on ``threads`` threads if given); returns (rate, last copy)."""
-    best = 0.0
+    every timing does exactly the same work (on ``threads`` threads if given); returns (rate, last copy).
+    ``cpu``, a list, gets the best moves per CPU second of the process (all its threads)."""
+    best = best_cpu = 0.0
     for _ in range(repeats):
         engine = make()
         if threads is not None:
             engine.threads = threads
-        began = time.perf_counter()
+        began, began_cpu = time.perf_counter(), time.process_time()
         engine.run_moves(moves)
         best = max(best, moves / (time.perf_counter() - began))
+        best_cpu = max(best_cpu, moves / max(time.process_time() - began_cpu, 1e-9))
+    if cpu is not None:
+        cpu.append(best_cpu)
     return best, engine
 
 
@@ -155,16 +161,18 @@ def measure_checkerboard(n_target, density, args):
     sequential.run(args.warmup)
     snapshot = pickle.dumps(sequential)
     del sequential
-    seq_rate, _ = best_rate(lambda: pickle.loads(snapshot), moves, repeats)
+    seq_cpu = []
+    seq_rate, _ = best_rate(lambda: pickle.loads(snapshot), moves, repeats, cpu=seq_cpu)
     warm = MonteCarlo(start, move="metropolis", seed=args.seed, schedule="checkerboard")
     warm.run(args.warmup)
     snapshot = pickle.dumps(warm)
     rows, results = [], []
     for threads in args.threads:
-        rate, timed = best_rate(lambda: pickle.loads(snapshot), moves, repeats, threads)
+        cpu = []
+        rate, timed = best_rate(lambda: pickle.loads(snapshot), moves, repeats, threads, cpu)
         results.append(timed.centres)
         st, before = timed.stats(), warm.stats()
-        rows.append(dict(n=n, p=density, threads=threads, rate=rate, seq_rate=seq_rate,
+        rows.append(dict(n=n, p=density, threads=threads, rate=rate, seq_rate=seq_rate, cpu=cpu[0], seq_cpu=seq_cpu[0],
                          acceptance=(st["accepted"] - before["accepted"]) / moves,
                          outside=(st["outside_domain"] - before["outside_domain"]) / moves,
                          domains="×".join(map(str, st["domains"])), width=st["domain_width"][0]))
@@ -176,13 +184,15 @@ def measure_checkerboard(n_target, density, args):
 
 
 def checkerboard_table(rows):
-    head = ["N", "p", "threads", "trial moves/s", "per core", "speed-up vs 1 thread", "sequential (1 thread)",
-            "vs sequential", "acceptance", "left domain", "domains (width R)", "same bits"]
+    head = ["N", "p", "threads", "trial moves/s", "per core", "per CPU second", "speed-up vs 1 thread",
+            "sequential (1 thread): /s, /CPU s", "vs sequential", "acceptance", "left domain", "domains (width R)",
+            "same bits"]
     body = [[f"{r['n']:,}", f"{r['p']:.2f}", str(r["threads"]), f"{r['rate']:.3g}",
-             f"{r['rate'] / r['threads']:.3g}", f"{r['rate'] / r['rate1']:.2f}×", f"{r['seq_rate']:.3g}",
-             f"{r['rate'] / r['seq_rate']:.2f}×", f"{r['acceptance']:.3f}", f"{100 * r['outside']:.1f} %",
-             f"{r['domains']} ({r['width']:.1f})", "yes" if r["same"] else "NO"] for r in rows]
-    return markdown_table(head, body, align="rrrrrrrrrrrl")
+             f"{r['rate'] / r['threads']:.3g}", f"{r['cpu']:.3g}", f"{r['rate'] / r['rate1']:.2f}×",
+             f"{r['seq_rate']:.3g}, {r['seq_cpu']:.3g}", f"{r['rate'] / r['seq_rate']:.2f}×", f"{r['acceptance']:.3f}",
+             f"{100 * r['outside']:.1f} %", f"{r['domains']} ({r['width']:.1f})", "yes" if r["same"] else "NO"]
+            for r in rows]
+    return markdown_table(head, body, align="rrrrrrrrrrrrl")
 
 
 def table(rows):
@@ -250,7 +260,8 @@ def main(argv=None):
            f"FCC start, {args.warmup:g} untimed sweeps of each schedule, then {args.parallel_sweeps} timed sweeps "
            "from that state, best of repeats (at least 2, up to "
            f"{args.min_moves:.3g} timed trial moves). Default step R/5 and skin. Per core: trial moves/s divided by "
-           "the threads. Sequential: the sequential Metropolis schedule (one thread) timed in the same run from "
+           "the threads; per CPU second: trial moves per second of process CPU time (all threads), the "
+           "steadier figure on a loaded machine. Sequential: the sequential Metropolis schedule (one thread) timed in the same run from "
            "its own warm-up. Left domain: share of trial moves rejected for leaving their domain. Same bits: the "
            "final centres of every thread count are identical.", "",
            checkerboard_table(parallel_rows), ""] if parallel_rows else []),

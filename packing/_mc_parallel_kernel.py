@@ -184,6 +184,8 @@ def _domain_moves(g, first, count, q0, key, members, S, nbr, cells, ccount, cell
         tx = _wrap(S[i, 0] + step * (2.0 * uniform(key, 4 * q + 1) - 1.0), wlo0, whi0, L0)
         ty = _wrap(S[i, 1] + step * (2.0 * uniform(key, 4 * q + 2) - 1.0), wlo1, whi1, L1)
         tz = _wrap(S[i, 2] + step * (2.0 * uniform(key, 4 * q + 3) - 1.0), wlo2, whi2, L2)
+        # the test of packing._mc_kernel._run, written out again: as one shared numba function
+        # the sequential kernel measured 1.7x slower
         ri = S[i, 3]
         inside = _domain(tx, ty, tz, geo, box) == g
         ok = (inside and _inside_walls(tx, ty, tz, ri, box)

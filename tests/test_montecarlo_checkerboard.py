@@ -170,3 +170,17 @@ def test_equation_of_state_matches_carnahan_starling():
     z_cs = carnahan_starling(0.45)
     assert abs(cv.z / z_cs - 1) < 0.02, (cv.z, cv.z_error, z_cs)
     assert abs(cv.z - z_cs) < 3 * cv.z_error + 0.002 * z_cs, (cv.z, cv.z_error, z_cs)
+
+
+@pytest.mark.yade
+def test_yade_engine_runs_the_same_checkerboard_sweeps(tmp_path):
+    """generate --engine yade with the checkerboard schedule: the PyRunner engine gives the embedded bits."""
+    from morphopack.workflows.engines.yade_mc import run_mc_in_yade
+
+    start = fcc_packing(0.45, 5)
+    options = dict(move="metropolis", step=None, repeats=10, seed=3, tune_sweeps=2, schedule="checkerboard")
+    final, stats = run_mc_in_yade(start, sweeps=6, sweeps_per_call=2, workdir=tmp_path, skin=SKIN, **options)
+    mc = MonteCarlo(start, skin=SKIN, **options)
+    mc.run(6)
+    assert stats["schedule"] == "checkerboard" and stats["domains"] == mc.stats()["domains"] == [2, 2, 2]
+    assert np.max(np.abs(final.centres - mc.packing.centres)) <= 1e-12 and stats["accepted"] == mc.accepted
