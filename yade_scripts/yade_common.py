@@ -104,15 +104,15 @@ class SphereBodies:
 
     An engine that moves the spheres by assignment (a PyRunner stepping a
     numba kernel on its own arrays) need not copy every centre into
-    ``state.pos`` after each call: a copy costs about 1 µs per body (one
-    Python → C++ conversion each), as much as some 10 trial moves of the
-    kernel. :meth:`moved` marks the bodies stale and copies at once only if
-    something else reads them during the run — another engine in
+    ``state.pos`` after each call: a copy costs microseconds per body (one
+    Python → C++ conversion each; 5.2 µs through a ``Vector3``, 1.8 µs from
+    a list, measured on a loaded 2-core machine), as much as tens of trial
+    moves of the kernel. :meth:`moved` marks the bodies stale and copies at
+    once only if something else reads them during the run — another engine in
     ``O.engines`` (a recorder, a DEM engine) or the viewer; an engine of the
     script that reads them calls :meth:`sync` first, and so does the end of
     the run. The copy assigns each ``state.pos`` from a list of three floats
-    (exact: YADE's Real is a double), three times faster than building a
-    ``Vector3``.
+    (exact: YADE's Real is a double).
 
     Parameters
     ----------
