@@ -36,8 +36,8 @@ Random implantation (:func:`random_implant`)
     densities. Random sequential addition, largest sphere first, places them
     instead: each sphere at the first of up to ``attempts`` uniform positions
     in the container that overlaps no sphere already placed (the small ones
-    fill the gaps between the large). :func:`start_packing` takes the lattice
-    when it holds the spheres and this otherwise.
+    fill the gaps between the large). :func:`packing.starts.start_packing`
+    chooses between the two, and grows dense starts in a container.
 """
 
 from __future__ import annotations
@@ -324,18 +324,3 @@ def random_implant(radii, lo, hi, periodic, seed=0, container=None, attempts=200
     out = np.empty_like(centres)
     out[order] = centres
     return Packing(out, radii, lo, hi, periodic)
-
-
-def start_packing(radii, lo, hi, periodic, seed=0, container=None):
-    """(packing, method): the lattice implantation when it holds the spheres, else the random one.
-
-    ``method`` is ``"lattice"`` or ``"random"`` (:func:`implant`,
-    :func:`random_implant`); InputError when neither places them.
-    """
-    try:
-        return implant(radii, lo, hi, periodic, seed=seed, container=container), "lattice"
-    except InputError as lattice_error:
-        try:
-            return random_implant(radii, lo, hi, periodic, seed=seed, container=container), "random"
-        except InputError as error:
-            raise InputError(f"{lattice_error}; {error}") from None

@@ -16,7 +16,8 @@ from morphopack.packing.container import Container, check_contained, container_v
 from morphopack.packing.errors import InputError
 from morphopack.packing.model import Packing
 from morphopack.packing.montecarlo import MonteCarlo
-from morphopack.packing.polydisperse import implant, random_implant, start_packing
+from morphopack.packing.polydisperse import implant, random_implant
+from morphopack.packing.starts import grown_implant, start_packing
 from morphopack.workflows.pipelines.reconstruct import ReconstructSettings, reconstruct
 from morphopack.workflows.pipelines.reference import masked_reference
 from morphopack.workflows.pipelines.window_control import window_control
@@ -79,8 +80,17 @@ def test_start_falls_back_to_random_implantation_for_very_unequal_radii():
     radii = np.concatenate([np.full(2, 4.0), np.full(400, 0.6)])
     p, method = start_packing(radii, LO, HI, CLOSED, seed=1, container=CYLINDER)
     assert method == "random" and wholly_inside(p, 12.0, 12.0, 10.0) and no_overlap(p)
-    with pytest.raises(InputError, match="no room|do not fit"):
+    with pytest.raises(InputError, match="fill 1.33 times"):
         start_packing(np.full(2000, 1.0), LO, HI, CLOSED, container=CYLINDER)  # p = 1.33 in the cylinder
+
+
+@pytest.mark.slow
+def test_a_dense_start_in_the_cylinder_is_grown_to_the_exact_radii():
+    radii = unequal_radii(200, 5)
+    radii *= (0.47 * CYLINDER.volume(LO, HI) / np.sum(4 / 3 * math.pi * radii**3)) ** (1 / 3)
+    p = grown_implant(radii, LO, HI, CLOSED, seed=2, container=CYLINDER)
+    assert np.array_equal(p.radii, radii)
+    assert wholly_inside(p, 12.0, 12.0, 10.0) and no_overlap(p)
 
 
 def test_monte_carlo_and_annealing_moves_stay_in_the_cylinder():

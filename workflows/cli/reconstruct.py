@@ -106,7 +106,8 @@ def settings_from_args(args) -> ReconstructSettings:
         except ValueError:
             region = None
         if region is None or len(region) != 6:
-            raise InputError(f"--region needs 6 comma-separated numbers x0,y0,z0,x1,y1,z1, got {args.region!r}")
+            raise InputError(f"--region needs 6 comma-separated numbers x0,y0,z0,x1,y1,z1 or ball, "
+                             f"got {args.region!r}")
     return settings_from(ReconstructSettings, args, region=region, deletion_strict=args.deletion_rule == "decrease",
                          report=not args.no_report)
 

@@ -8,7 +8,8 @@ hard-sphere structure whose local-number histograms match the reference's:
    box (:func:`packing.polydisperse.implant`), at the reference density, or
    at the denser D_sim given by ``--gap-from`` (gap generation); unequal
    radii that do not fit on a lattice are placed by random sequential
-   addition, largest first (:func:`packing.polydisperse.start_packing`);
+   addition, largest first, and a dense start in a cylinder is grown
+   (:func:`packing.starts.start_packing`);
    a specimen's spheres go wholly inside its container (the cylinder of its
    field of view, :mod:`packing.container`), where every later move stays;
 2. **random translations** (:class:`packing.montecarlo.MonteCarlo`,
@@ -68,7 +69,8 @@ from morphopack.packing.gaps import controlled_deletion, dense_count
 from morphopack.packing.model import Packing
 from morphopack.packing.montecarlo import MonteCarlo
 from morphopack.packing.container import container_violations
-from morphopack.packing.polydisperse import count_for_density, draw_radii, start_packing
+from morphopack.packing.polydisperse import count_for_density, draw_radii
+from morphopack.packing.starts import start_packing
 
 from morphopack.workflows.runtime.checkpoint import EVERY, Checkpointer, CheckpointProgress
 from morphopack.workflows.runtime.overlaps import warn_if_overlapping
