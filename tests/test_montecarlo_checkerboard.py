@@ -59,6 +59,21 @@ def test_thread_count_does_not_change_the_bits(dense, box):
     assert not np.array_equal(first, start.centres[mc.order.argsort()])
 
 
+def test_lists_and_cells_grown_mid_phase_keep_the_bits():
+    """A dilute FCC (p = 0.1, skin 3 R) melting: Verlet lists and cells overflow during the phases; the
+    stopped domains resume at the same trial, so T = 1 and T = 2 still agree."""
+    start = fcc_packing(0.1, 10)
+    runs = []
+    for threads in (1, 2):
+        mc = MonteCarlo(start, move="metropolis", seed=5, schedule="checkerboard", threads=threads, skin=3.0,
+                        step=1.5)
+        width, depth = mc._nbr.shape[1], mc._cells.shape[1]
+        mc.run(10)
+        assert mc._nbr.shape[1] > width and mc._cells.shape[1] > depth and mc.stats()["domains"] == [4, 4, 4]
+        runs.append(mc.centres)
+    assert np.array_equal(runs[0], runs[1]) and check_overlaps(mc.packing).ok
+
+
 def test_runs_add_up_and_resume_from_a_checkpoint_state(dense):
     """run(2); run(3) equals run(5); a state saved after 2 sweeps (state codec) resumes to the same bits."""
     whole = engine(dense, tune_sweeps=3)
