@@ -22,6 +22,12 @@ caller, with ``hstate`` a tuple of arrays they own. Their contract (that of
 A trial is therefore applied to the histograms, judged, and reverted if
 rejected: two histogram updates for an accepted trial, four for a rejected
 one, never a recount.
+
+With two-point control (``use_tp``; :mod:`packing.twopoint_control`) a trial
+that passes the overlap test also gets the two-point distance of the moved
+configuration (:func:`packing._twopoint_control_kernel.trial`, exact
+neighbourhood sums) and is judged on Δd_hist + W·Δd_2pt; an accepted one
+applies the pending sums (``accept``). ``dist`` holds [d_hist, d_2pt].
 """
 
 from __future__ import annotations
@@ -29,6 +35,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from . import _twopoint_control_kernel as tpk
 from ._mc_kernel import (GROW_CELLS, GROW_LISTS, LIST_GRANULE, REF, _draw_pick, _grow_columns, _inside_walls,
                          _list_overlap, _mi, _relist, _slow_search, _wrap)
 
@@ -68,14 +75,14 @@ def _draw_trial(rng, n, d, trial):
 @njit(cache=True)
 def _run(S, nbr, cells, ccount, cell_of, box, ncell, skin, margin, hmove, hstate, rng, n_moves, total,
          d0, alpha, strict, tol, epsilon, capacity, trial, counters, dist, record_every, rec_step, rec_dist,
-         rec_accepted, rec_count):
+         rec_accepted, rec_count, use_tp, weight, tp, rec_dist2):
     """Up to ``n_moves`` annealing trials; return (trials done, status).
 
     Status DONE, GROW_LISTS / GROW_CELLS (the pending trial needs room: the
     caller grows the array and calls again, which repeats the same trial),
     GROW_HISTOGRAMS (an accepted trial reached a count above ``capacity``:
     the caller grows the histogram bins, fetches ``hstate`` again and goes on)
-    or BELOW_EPSILON (the distance fell to ``epsilon`` or below).
+    or BELOW_EPSILON (the objective d_hist + W·d_2pt fell to ``epsilon`` or below).
     """
     n = S.shape[0]
     skin2 = 0.25 * skin * skin
@@ -122,10 +129,15 @@ def _run(S, nbr, cells, ccount, cell_of, box, ncell, skin, margin, hmove, hstate
             xn[1] = ty
             xn[2] = tz
             delta, top = hmove(xo, xn, *hstate)
+            d2 = dist[1]
+            change = delta
+            if use_tp:
+                d2 = tpk.trial(i, tx, ty, tz, S, box, *tp)
+                change = delta + weight * (d2 - dist[1])
             if strict:
-                accepted = delta < -tol
+                accepted = change < -tol
             else:
-                accepted = delta <= tol
+                accepted = change <= tol
             if accepted:
                 if near:
                     S[i, 0] = tx
@@ -138,7 +150,10 @@ def _run(S, nbr, cells, ccount, cell_of, box, ncell, skin, margin, hmove, hstate
                         status = grow
                         break
                     counters[RELISTS] += 1
+                if use_tp:
+                    tpk.accept(i, tx, ty, tz, S, box, *tp)
                 dist[0] += delta
+                dist[1] = d2
             else:
                 hmove(xn, xo, *hstate)
                 counters[HISTOGRAM] += 1
@@ -155,12 +170,13 @@ def _run(S, nbr, cells, ccount, cell_of, box, ncell, skin, margin, hmove, hstate
             r = rec_count[0]
             rec_step[r] = counters[TRIALS]
             rec_dist[r] = dist[0]
+            rec_dist2[r] = dist[1]
             rec_accepted[r] = counters[ACCEPTED]
             rec_count[0] = r + 1
         if accepted and top > capacity:
             status = GROW_HISTOGRAMS
             break
-        if accepted and dist[0] <= epsilon:
+        if accepted and dist[0] + weight * dist[1] <= epsilon:
             status = BELOW_EPSILON
             break
     return done, status
@@ -169,29 +185,32 @@ def _run(S, nbr, cells, ccount, cell_of, box, ncell, skin, margin, hmove, hstate
 @njit(cache=True)
 def anneal(S, nbr, cells, ccount, cell_of, box, ncell, skin, margin, hmove, hstate, rng, n_moves, total,
            d0, alpha, strict, tol, epsilon, capacity, trial, counters, dist, record_every, rec_step, rec_dist,
-           rec_accepted, rec_count):
+           rec_accepted, rec_count, use_tp, weight, tp, rec_dist2):
     """Make up to ``n_moves`` annealing trials; return (trials done, status, nbr, cells).
 
     Trial i (i = trials made since the start, 0 ≤ i < ``total``) picks a
     sphere at random and a displacement uniform in the ball of radius
     d(i) = d0·exp(−α·i/total) (see :func:`_draw_trial`). It is accepted iff
     the moved sphere stays inside the walls and overlaps no other sphere
-    (the rule of :mod:`packing._mc_kernel`) and the histogram distance does
-    not grow: Δd ≤ tol, or with ``strict`` decreases: Δd < −tol (tol absorbs
-    the rounding of Δd, e.g. a move within the same windows).
+    (the rule of :mod:`packing._mc_kernel`) and the objective does not grow:
+    Δd ≤ tol, or with ``strict`` decreases: Δd < −tol (tol absorbs the
+    rounding of Δd, e.g. a move within the same windows), with Δd the change
+    of the histogram distance, plus W times that of the two-point distance
+    when ``use_tp`` (state ``tp``, weight W = ``weight``).
 
     The Verlet-list and cell arrays are grown here when needed (returned);
     the loop returns to the caller on GROW_HISTOGRAMS and BELOW_EPSILON
     (statuses of :func:`_run`). ``dist[0]`` accumulates Δd of the accepted
-    trials; every ``record_every`` trials (trial count, distance, accepted
-    count) go to the next ``rec_*`` row while rows remain.
+    trials and ``dist[1]`` is the two-point distance; every ``record_every``
+    trials (trial count, both distances, accepted count) go to the next
+    ``rec_*`` row while rows remain.
     """
     done = 0
     status = DONE
     while done < n_moves:
         k, status = _run(S, nbr, cells, ccount, cell_of, box, ncell, skin, margin, hmove, hstate, rng,
                          n_moves - done, total, d0, alpha, strict, tol, epsilon, capacity, trial, counters, dist,
-                         record_every, rec_step, rec_dist, rec_accepted, rec_count)
+                         record_every, rec_step, rec_dist, rec_accepted, rec_count, use_tp, weight, tp, rec_dist2)
         done += k
         if status == GROW_LISTS:
             nbr = _grow_columns(nbr, nbr.shape[1] + LIST_GRANULE)

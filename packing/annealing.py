@@ -69,6 +69,8 @@ from . import _annealing_kernel as kernel
 from .errors import InputError
 from .model import Packing
 from .montecarlo import MonteCarlo, TrialCounts
+from . import twopoint_control
+from .twopoint_control import TwoPointTarget
 
 #: Rounding tolerance τ of the acceptance rule (distance units).
 TOLERANCE = 1e-12
@@ -158,6 +160,11 @@ class Annealing(TrialCounts):
         Region every sphere must stay wholly inside (:mod:`packing.container`,
         e.g. the cylinder of a specimen); a move leaving it is rejected.
         Default: the box.
+    two_point : TwoPointTarget, optional
+        Two-point control (:mod:`packing.twopoint_control`): trials are judged
+        on Δd + W·Δd_2pt, d_2pt the distance between the reference and the
+        simulated B(h) along x, y, z (incremental, exact); W = 0 records d_2pt
+        without controlling by it. Default: histogram control alone.
 
     Notes
     -----
@@ -171,11 +178,13 @@ class Annealing(TrialCounts):
 
     def __init__(self, packing: Packing, control: HistogramControl, *, steps=None, d0=None, alpha=None,
                  strict=False, epsilon=0.0, seed=0, skin=None, records=_RECORDS, tolerance=TOLERANCE,
-                 container=None):
+                 container=None, two_point=None):
         if not isinstance(packing, Packing):
             raise InputError(f"Annealing needs a Packing, got {type(packing).__name__}")
         if not isinstance(control, HistogramControl):
             raise InputError(f"Annealing needs a HistogramControl, got {type(control).__name__}")
+        if two_point is not None and not isinstance(two_point, TwoPointTarget):
+            raise InputError(f"two_point must be a TwoPointTarget, got {type(two_point).__name__}")
         if packing.n == 0:
             raise InputError("packing has no spheres to move")
         radii = packing.radii
@@ -194,13 +203,18 @@ class Annealing(TrialCounts):
         self._rng = np.random.Generator(np.random.PCG64(self._seed))
         self._trial = np.zeros(5)
         self._counters = np.zeros(kernel.N_COUNTERS, np.int64)
-        self._dist = np.array([float(control.distance())])
+        self._two_point = None if two_point is None else (two_point.B, two_point.dh, two_point.density,
+                                                          two_point.weight)
+        self._tp = self._two_point_state()
+        self._dist = np.array([float(control.distance()), self._tp_distance()])
         self._initial = float(self._dist[0])
+        self._initial_2pt = float(self._dist[1])
         records = _count("records", records, 1)
         self._every = max(1, -(-self._steps // records))
         rows = self._steps // self._every + 1
         self._rec_step = np.zeros(rows, np.int64)
         self._rec_dist = np.zeros(rows)
+        self._rec_dist2 = np.zeros(rows)
         self._rec_acc = np.zeros(rows, np.int64)
         self._rec_count = np.zeros(1, np.int64)
         self._status = kernel.DONE
@@ -232,7 +246,8 @@ class Annealing(TrialCounts):
             args = (*mc.kernel_state(), control.move, control.state(), self._rng, n_moves - done_total, self._steps,
                     self._d0, self._alpha, self._strict, self._tol, self._epsilon, int(control.capacity()),
                     self._trial, self._counters, self._dist, self._every, self._rec_step, self._rec_dist,
-                    self._rec_acc, self._rec_count)
+                    self._rec_acc, self._rec_count, self._two_point is not None, self._weight, self._tp,
+                    self._rec_dist2)
             entry = typed_entry(kernel.anneal, args, {9: (control.move, _POINT, _POINT)}, state_at=10)
             start = time.perf_counter()
             done, status, nbr, cells = entry(*args)
@@ -246,6 +261,39 @@ class Annealing(TrialCounts):
             elif status == kernel.BELOW_EPSILON:
                 break
         return done_total
+
+    # ------------------------------------------------------------------ two-point state
+    @property
+    def _weight(self) -> float:
+        return 0.0 if self._two_point is None else float(self._two_point[3])
+
+    def _two_point_state(self):
+        """The kernel state of the two-point control, counted from the current positions (or an empty one)."""
+        if self._two_point is None:
+            return twopoint_control.empty_state()
+        S, *_, box = self._mc.kernel_state()[:6]
+        p = self._mc.packing
+        return twopoint_control.kernel_state(self.two_point_target, S, box, p.lo, p.hi, p.periodic)
+
+    def _tp_distance(self) -> float:
+        return 0.0 if self._two_point is None else twopoint_control.distance(self._tp)
+
+    def checkpoint_state(self) -> dict:
+        """The attributes to save (arrays, numbers, the generator): all but the controller; the two-point sums as None."""
+        return {**{k: v for k, v in vars(self).items() if k != "_control"}, "_tp": None}
+
+    @classmethod
+    def restore(cls, saved: dict, control: HistogramControl) -> "Annealing":
+        """The run of :meth:`checkpoint_state` driven by ``control`` (rebuilt on the same counts).
+
+        The two-point sums are recounted from the positions: integer quanta,
+        so they equal those of the uninterrupted run bit for bit.
+        """
+        run = cls.__new__(cls)
+        run.__dict__.update(saved)
+        run._control = control
+        run._tp = run._two_point_state()
+        return run
 
     # ------------------------------------------------------------------ results
     @property
@@ -268,6 +316,21 @@ class Annealing(TrialCounts):
         return float(self._dist[0])
 
     @property
+    def two_point_distance(self) -> float:
+        """Current two-point distance d_2pt (0 without two-point control)."""
+        return float(self._dist[1])
+
+    @property
+    def two_point_target(self):
+        """The :class:`TwoPointTarget` of the run (None without two-point control)."""
+        return None if self._two_point is None else TwoPointTarget(*self._two_point)
+
+    @property
+    def two_point_curves(self):
+        """Current B along x, y, z at the target's lags, shape (3, n_h) (None without two-point control)."""
+        return None if self._two_point is None else twopoint_control.curves(self._tp)
+
+    @property
     def initial_distance(self) -> float:
         """Distance at construction (from ``control.distance()``)."""
         return self._initial
@@ -282,17 +345,23 @@ class Annealing(TrialCounts):
         """Distance along the run: ``step`` (trials made), ``distance``, ``accepted`` arrays.
 
         Row 0 is the start; then one row every ⌈N/records⌉ trials; the last
-        row is the current state.
+        row is the current state. With two-point control also
+        ``two_point_distance``.
         """
         r = int(self._rec_count[0])
         step = np.concatenate([[0], self._rec_step[:r]])
         dist = np.concatenate([[self._initial], self._rec_dist[:r]])
+        dist2 = np.concatenate([[self._initial_2pt], self._rec_dist2[:r]])
         acc = np.concatenate([[0], self._rec_acc[:r]])
         if step[-1] != self.trial_moves:
             step = np.append(step, self.trial_moves)
             dist = np.append(dist, self.distance)
+            dist2 = np.append(dist2, self.two_point_distance)
             acc = np.append(acc, self.accepted)
-        return {"step": step, "distance": dist, "accepted": acc}
+        history = {"step": step, "distance": dist, "accepted": acc}
+        if self._two_point is not None:
+            history["two_point_distance"] = dist2
+        return history
 
     def stats(self) -> dict:
         """Settings, counters and speed (JSON-friendly)."""
@@ -320,6 +389,11 @@ class Annealing(TrialCounts):
             "stopped_below_epsilon": bool(self.converged and self.trial_moves < self._steps),
             "wall_time_s": wall,  # in the kernel, compilation excluded
             "trial_moves_per_s": c[kernel.TRIALS] / wall if wall > 0 else 0.0,
+            "control": "histograms" if self._two_point is None else "histograms,two-point",
+            **({} if self._two_point is None else {
+                "two_point_weight": self._weight, "two_point_dh": float(self._two_point[1]),
+                "two_point_lags": int(self._two_point[0].shape[1]),
+                "initial_two_point_distance": self._initial_2pt, "two_point_distance": self.two_point_distance}),
         }
 
     def __repr__(self):

@@ -11,6 +11,7 @@ from morphopack.workflows.cli.arguments import (add_checkpoint_arguments, add_im
                                                 add_segmentation_arguments, checkpoint_interval)
 from morphopack.workflows.cli.arguments import settings_from_args as settings_from
 from morphopack.workflows.pipelines.options import field_names, from_dict, from_mapping
+from morphopack.workflows.pipelines.two_point_control import CONTROLS
 from morphopack.workflows.pipelines.reconstruct import (BOXES, ENGINES, MC_MOVES, RADII, ReconstructSettings,
                                                         aggregate_reference, reconstruct)
 from morphopack.workflows.pipelines.reconstruction_start import LATTICE_LIMIT, STARTS
@@ -81,6 +82,14 @@ def add_arguments(parser) -> None:
     g.add_argument("--strict", action="store_true",
                    help="accept a move only if the distance decreases (paper); default: if it does not increase")
     g.add_argument("--epsilon", type=float, default=DEFAULTS.epsilon, help="stop when the distance is at most this")
+    g.add_argument("--control", default=DEFAULTS.control, choices=CONTROLS,
+                   help="what judges a move: the histogram distance (paper), or that plus W times the distance "
+                   "between the reference and simulated B(h) along x, y, z on the report's lags (embedded engine)")
+    g.add_argument("--two-point-weight", type=float, default=DEFAULTS.two_point_weight, metavar="W",
+                   help="weight W of the two-point distance (RMS of B - B_ref per axis, summed, in units of "
+                   "p(1-p)) against the histogram distance")
+    g.add_argument("--two-point-stride", type=int, default=DEFAULTS.two_point_stride, metavar="S",
+                   help="two-point control at every S-th lag of the report (step S R/10): about S times cheaper")
     g.add_argument("--engine", default=DEFAULTS.engine, choices=ENGINES,
                    help="annealing in this process, or as a PyRunner engine inside YADE (same kernel, same result)")
     g.add_argument("--steps-per-call", type=int, default=DEFAULTS.steps_per_call, help="yade: trials per PyRunner call")

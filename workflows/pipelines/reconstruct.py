@@ -25,7 +25,10 @@ hard-sphere structure whose local-number histograms match the reference's:
    (:class:`packing.annealing.Annealing`; ``--steps``, ``--d0``, ``--alpha``,
    ``--strict``, ``--epsilon``), embedded or as a YADE engine
    (``--engine yade``, ``yade_scripts/annealing.py``, same kernel, same
-   result);
+   result); with ``--control histograms,two-point`` the distance between
+   the reference and simulated B(h) along x, y, z, weighted by
+   ``--two-point-weight``, is added to the histogram distance
+   (:mod:`packing.twopoint_control`; embedded engine only);
 
 then an independent overlap check (k-d tree), a recount of the final
 histograms (the incremental distance must equal it), and the outputs in
@@ -71,6 +74,7 @@ from morphopack.packing.montecarlo import MonteCarlo
 from morphopack.packing.container import container_violations
 from morphopack.packing.polydisperse import count_for_density, draw_radii
 from morphopack.packing.starts import start_packing
+from morphopack.packing.twopoint_control import check_box
 
 from morphopack.workflows.runtime.checkpoint import EVERY, Checkpointer, CheckpointProgress
 from morphopack.workflows.runtime.overlaps import warn_if_overlapping
@@ -82,6 +86,7 @@ from morphopack.workflows.pipelines.dense_reference import BALL, load_ball_refer
 from morphopack.workflows.pipelines.reconstruction_goals import noise_floor, report_settings, write_goals
 from morphopack.workflows.pipelines.reconstruction_start import (STARTS, choose_start, jam_range, jammed_start,
                                                                  start_density)
+from morphopack.workflows.pipelines.two_point_control import CONTROLS, measured_distance, two_point_target
 from morphopack.workflows.pipelines.window_control import window_control
 
 BOXES = ("reference", "periodic")
@@ -121,6 +126,9 @@ class ReconstructSettings:
     report: bool = True
     twopoint_region: str = "box"
     hmax: float | None = None
+    control: str = CONTROLS[0]
+    two_point_weight: float = 1.0
+    two_point_stride: int = 1
     structure: StructureInput = field(default_factory=StructureInput)
 
     def validate(self) -> None:
@@ -132,6 +140,15 @@ class ReconstructSettings:
         _choice("start", self.start, STARTS)
         _choice("engine", self.engine, ENGINES)
         _choice("twopoint-region", self.twopoint_region, ("box", "ball"))
+        _choice("control", self.control, CONTROLS)
+        if not (isinstance(self.two_point_weight, (int, float)) and math.isfinite(self.two_point_weight)
+                and self.two_point_weight >= 0):
+            raise InputError(f"--two-point-weight must be a finite number >= 0, got {self.two_point_weight!r}")
+        if not (isinstance(self.two_point_stride, int) and 1 <= self.two_point_stride <= 1000):
+            raise InputError(f"--two-point-stride must be an integer in 1 … 1000, got {self.two_point_stride!r}")
+        if self.engine == "yade" and self.control != CONTROLS[0]:
+            raise InputError("--engine yade anneals under histogram control only; drop --control two-point or "
+                             "use --engine embedded")
         if self.density is not None and not (0.0 < self.density < 1.0):
             raise InputError(f"--density must lie in (0, 1), got {self.density!r}")
         if self.n is not None and not (isinstance(self.n, int) and self.n >= 1):
@@ -300,6 +317,11 @@ def reconstruct(settings: ReconstructSettings, out_dir, progress=True, reference
                                                "reference": reference}
     options = dict(steps=settings.steps, d0=settings.d0, alpha=settings.alpha, strict=settings.strict,
                    epsilon=settings.epsilon, seed=settings.seed)
+    if settings.control != CONTROLS[0] and not container.is_box:
+        raise InputError(f"--control two-point measures B(h) in the box, not in a {container.kind} container")
+    two_point = two_point_target(reference, settings) if state["phase"] == "start" else None
+    if two_point is not None:
+        check_box(two_point, lo, hi, periodic, float(radii.max() if dense_radii is None else dense_radii.max()))
 
     if state["phase"] == "start":
         start_radii = radii if dense_radii is None else dense_radii
@@ -335,7 +357,8 @@ def reconstruct(settings: ReconstructSettings, out_dir, progress=True, reference
             record["deletion"] = {**deletion.stats(), "D_sim": settings.gap_from, "strict": settings.deletion_strict,
                                   "distance_history": deletion.distance.tolist(),
                                   "forced": np.flatnonzero(deletion.forced).tolist()}
-        run = Annealing(current, control, container=container, **options) if settings.engine == "embedded" else None
+        run = Annealing(current, control, container=container, two_point=two_point,
+                        **options) if settings.engine == "embedded" else None
         state = {"settings": state["settings"], "reference": reference, "phase": "anneal",
                  "start": start, "record": record, "current": current, "counts": counts}
         if dense_radii is not None:
@@ -370,6 +393,9 @@ def reconstruct(settings: ReconstructSettings, out_dir, progress=True, reference
                        "distance": recount, "container_check": {"container": container.as_dict(), "outside": 0},
                        "distance_incremental": stats["distance"],
                        "distance_drift": abs(stats["distance"] - recount), "overlap_check": report.as_dict()}
+    if run is not None and run.two_point_target is not None:
+        record["final"]["two_point_distance"] = measured_distance(run.two_point_target, final)
+        record["final"]["two_point_distance_incremental"] = stats["two_point_distance"]
     record["wall_time_s"] = time.perf_counter() - began
     record["settings"] = asdict(settings)
     from morphopack.workflows.pipelines.generate import versions
@@ -412,16 +438,13 @@ def warn_overlapping(reference: Reference) -> None:
 def _anneal_state(state, run, began):
     """The checkpoint of the annealing phase: the Annealing without its controller (rebuilt from the counts)."""
     state["wall"] = time.perf_counter() - began
-    state["annealing"] = None if run is None else {k: v for k, v in vars(run).items() if k != "_control"}
+    state["annealing"] = None if run is None else run.checkpoint_state()
     return state
 
 
 def _restore_annealing(saved, control) -> Annealing:
     """An Annealing from :func:`_anneal_state`'s dict, driven by ``control`` (rebuilt on the same counts)."""
-    run = Annealing.__new__(Annealing)
-    run.__dict__.update(saved)
-    run._control = control
-    return run
+    return Annealing.restore(saved, control)
 
 
 def _with_bar(work, total, desc, progress, initial=0):

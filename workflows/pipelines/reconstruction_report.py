@@ -12,7 +12,11 @@ Compares the reference, the homogeneous start and the simulated structure:
 * B(h) along x, y and z (:func:`analysis.twopoint.two_point_functions`,
   exact from the centres; minus-sampling for non-periodic references) and
   the RMS difference to the reference's, RMS = √(mean_h (B_sim − B_ref)²) on
-  the common lags 0 … h_max (dimensionless);
+  the common lags 0 … h_max (dimensionless), and the *excess integral*
+  ∫_{3R}^{10R} (B(h) − p²) dh per axis (length units; p the structure's
+  own volume fraction, the upper end h_max if it is shorter) of each
+  structure, and the simulation's as a fraction of the reference's
+  (recovered);
 * the volume fraction and the global Steinhardt Q6 (12 neighbours, freud);
 * the anisotropy of B itself: A_B = max over axis pairs (a, b) of
   √(mean_h (B_a − B_b)²), the same for the reference and the simulation when
@@ -55,6 +59,7 @@ from morphopack.analysis.atomic import atomic_path, atomic_write  # noqa: E402
 from morphopack.analysis.histogram_distances import anisotropy, frequency_distance, spec_distance  # noqa: E402
 from morphopack.analysis.histograms import local_number_histograms  # noqa: E402
 
+from morphopack.workflows.pipelines.two_point_control import report_lags  # noqa: E402
 from morphopack.workflows.plotting.sections import slice_discs  # noqa: E402
 
 NAMES = ("reference", "start", "simulation")
@@ -118,8 +123,7 @@ def twopoint_metrics(reference, structures, settings):
     from morphopack.analysis.twopoint import two_point_functions
 
     radius = float(reference.radii.mean())
-    h_max = settings.hmax if settings.hmax is not None else 10.0 * radius
-    dh = radius / 10.0
+    h_max, dh = report_lags(reference, settings.hmax)
     curves = {}
     mask = reference.mask
     if reference.packing is not None:
@@ -136,8 +140,29 @@ def twopoint_metrics(reference, structures, settings):
         for name in structures:
             rms[name] = {d: float(np.sqrt(np.mean((curves[name].B[d] - ref.B[d]) ** 2))) for d in "xyz"}
             rms[name]["mean"] = float(np.mean([rms[name][d] for d in "xyz"]))
+    integrals = {name: excess_integrals(tp, radius) for name, tp in curves.items()}
+    recovered = {name: {d: (v[d] / integrals["reference"][d] if integrals["reference"][d] else None) for d in v}
+                 for name, v in integrals.items() if name != "reference" and "reference" in integrals}
     return curves, {"h_max": h_max, "dh": dh, "rms": rms, "anisotropy": {k: b_anisotropy(v) for k, v in curves.items()},
+                    "excess_integral": {"range_R": [3.0, min(10.0, h_max / radius)], "integral": integrals,
+                                        "recovered": recovered},
                     "edge_correction": {k: v.edge_correction for k, v in curves.items()}}
+
+
+def excess_integrals(tp, radius, lower=3.0, upper=10.0) -> dict:
+    """∫_{lower·R}^{upper·R} (B(h) − p²) dh per axis of ``tp`` (trapezoids, B interpolated at the ends; length units).
+
+    The upper end is cut at the last lag; None when the lags do not reach past lower·R.
+    """
+    a, b = lower * radius, min(upper * radius, float(tp.h[-1]))
+    if b <= a:
+        return {d: None for d in tp.B}
+    grid = np.concatenate([[a], tp.h[(tp.h > a) & (tp.h < b)], [b]])
+    out = {}
+    for d, values in tp.B.items():
+        excess = np.interp(grid, tp.h, values) - tp.density**2
+        out[d] = float(np.sum(0.5 * (excess[1:] + excess[:-1]) * np.diff(grid)))
+    return out
 
 
 def b_anisotropy(tp) -> dict:
@@ -388,6 +413,11 @@ def markdown(metrics, record, reference) -> str:
               f"{record['final']['distance_drift']:.2g}). Overlap check: "
               f"{'none' if record['final']['overlap_check']['ok'] else 'OVERLAPS'} "
               f"(min gap {record['final']['overlap_check']['min_gap']}).", ""]
+    if "two_point_distance" in record["final"]:
+        lines += [f"Control: histogram distance + W·two-point distance, W = {a['two_point_weight']:g} "
+                  f"({a['two_point_lags']} lags per axis, step {a['two_point_dh']:.3g}); two-point distance "
+                  f"{_f(a['initial_two_point_distance'])} → {_f(a['two_point_distance'])} (recount "
+                  f"{_f(record['final']['two_point_distance'])}).", ""]
     lines += ["## Histograms", "", "| shape | orientation | mean ref | mean start | mean sim | var ref | var sim | "
               "d(start) | d(sim) |", "|---|---|---|---|---|---|---|---|---|"]
     for row in h["specs"]:
@@ -420,6 +450,13 @@ def markdown(metrics, record, reference) -> str:
               "|---|---|---|---|---|"]
     for name, r in an.items():
         lines.append(f"| {name} | {_f(r['x-y'], 3)} | {_f(r['x-z'], 3)} | {_f(r['y-z'], 3)} | {_f(r['max'], 3)} |")
+    ex = tp["excess_integral"]
+    lines += ["", f"Excess integral ∫ (B − p²) dh over {ex['range_R'][0]:g}R … {ex['range_R'][1]:.3g}R per axis "
+              "(length units; recovered: fraction of the reference's):", "", "| structure | x | y | z |",
+              "|---|---|---|---|"]
+    rows = [(name, v) for name, v in ex["integral"].items()] + [(f"{n}, recovered", v) for n, v in ex["recovered"].items()]
+    for name, v in rows:
+        lines.append(f"| {name} | {_f(v['x'], 3)} | {_f(v['y'], 3)} | {_f(v['z'], 3)} |")
     lines += ["", "![B(h)](twopoint_B.png)", ""]
     g = metrics["granulometry"]
     lines += ["", "## Granulometry", "", "Volume quantiles of the equivalent diameter (length units) and the largest "
