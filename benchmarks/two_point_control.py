@@ -17,7 +17,7 @@ The same realisations give the sampling spread of the excess integrals.
 
 Speed. Trial moves per second of the annealing kernel (compilation
 excluded; Annealing.stats) under histogram control alone and under both
-controls, on the scene (N ≈ 1430) and on an isotropic 40 % fluid of N = 1000
+controls, on the scene (N = 1558) and on an isotropic 40 % fluid of N = 1000
 (the first case of benchmarks/annealing_speed.py), fastest of ``--repeats``;
 and, in the same run, the cost of one two-point evaluation: the incremental
 one (``_twopoint_control_kernel.trial``, random displacements of the

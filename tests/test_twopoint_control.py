@@ -47,9 +47,12 @@ def closed_slab(packing):
     return Packing(packing.centres[inside], packing.radii[inside], packing.lo, packing.hi, [False, True, False])
 
 
-@pytest.mark.parametrize("closed", [False, True])
-def test_incremental_curves_equal_a_recount_and_the_lens_volume_sum(fluid, closed):
+@pytest.mark.parametrize("closed, polydisperse", [(False, False), (True, False), (False, True)])
+def test_incremental_curves_equal_a_recount_and_the_lens_volume_sum(fluid, closed, polydisperse):
     start = closed_slab(fluid) if closed else fluid
+    if polydisperse:  # radii 0.6-1 R: unequal lens volumes
+        radii = start.radii * np.random.default_rng(2).uniform(0.6, 1.0, start.n)
+        start = Packing(start.centres, radii, start.lo, start.hi, start.periodic)
     h_max = 1.5 if closed else H_MAX  # minus-sampling: the box eroded by h_max + 2 r_max must hold centres
     B, p = curves_of(start, h_max)
     S, box = rows(start)
