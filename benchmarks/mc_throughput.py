@@ -247,15 +247,14 @@ def main(argv=None):
         f"{load_before:.1f} before and {os.getloadavg()[0]:.1f} after the run on {os.cpu_count()} cores "
         "(other jobs share the machine: read the numbers as lower bounds).",
         "",
-        f"FCC start, {args.warmup:g} untimed sweeps, then {args.sweeps:g} timed sweeps (engine) and "
-        f"{args.baseline_sweeps:g} (baseline), both from the same warmed-up state. Each timing is repeated "
-        f"from that state (at least {args.repeats} times, more for small N, up to {args.min_moves:.3g} "
-        "timed trial moves) and the fastest is reported, the machine being shared. Default steps: paper "
-        "R/50 (10 repeats), metropolis R/5; default skin. Acceptance is that of the timed sweeps; "
-        "re-listed moves are the share of trial moves that took the cell-search path and refreshed a "
-        "neighbour list. Peak MB: tracemalloc peak while the engine is built and run (state MB: its arrays).",
-        "",
-        *([table(rows), "", scaling(rows), ""] if rows else []),
+        *([f"FCC start, {args.warmup:g} untimed sweeps, then {args.sweeps:g} timed sweeps (engine) and "
+           f"{args.baseline_sweeps:g} (baseline), both from the same warmed-up state. Each timing is repeated "
+           f"from that state (at least {args.repeats} times, more for small N, up to {args.min_moves:.3g} "
+           "timed trial moves) and the fastest is reported, the machine being shared. Default steps: paper "
+           "R/50 (10 repeats), metropolis R/5; default skin. Acceptance is that of the timed sweeps; "
+           "re-listed moves are the share of trial moves that took the cell-search path and refreshed a "
+           "neighbour list. Peak MB: tracemalloc peak while the engine is built and run (state MB: its arrays).", "",
+           table(rows), "", scaling(rows), ""] if rows else []),
         *(["## Checkerboard schedule (Metropolis, parallel)", "",
            f"FCC start, {args.warmup:g} untimed sweeps of each schedule, then {args.parallel_sweeps} timed sweeps "
            "from that state, best of repeats (at least 2, up to "
