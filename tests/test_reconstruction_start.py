@@ -12,7 +12,8 @@ from morphopack.packing.jamming import jam
 from morphopack.packing.model import Packing
 from morphopack.workflows.cli import main
 from morphopack.workflows.pipelines.reconstruct import ReconstructSettings, reconstruct
-from morphopack.workflows.pipelines.reconstruction_start import (JAM_RANGE, LATTICE_LIMIT, choose_start, jam_range,
+from morphopack.workflows.pipelines.reconstruction_start import (JAM_ALPHA, JAM_RANGE, JAM_TRIALS_PER_SPHERE,
+                                                                 LATTICE_LIMIT, choose_start, jam_range, jam_schedule,
                                                                  jammed_start)
 
 WINDOWS = "3x3x6@1.5"
@@ -63,8 +64,9 @@ def test_dense_reference_starts_jammed_and_keeps_its_density_exactly(dense_refer
     assert check_overlaps(final).ok and check_overlaps(read_packing(out / "start.txt")).ok
     saved = json.loads((out / "run.json").read_text())
     assert saved["start"]["choice"]["used"] == "jam"
-    # the annealing range comes from the start's gaps, far below the default R
-    assert record["annealing"]["d0"] < 0.1
+    # the annealing range comes from the start's gaps, far below the default R; α of a jammed start
+    assert record["annealing"]["d0"] < 0.1 and record["annealing"]["alpha"] == JAM_ALPHA
+    assert record["settings"]["steps"] == 8000 and record["settings"]["alpha"] == JAM_ALPHA
 
 
 def test_same_seed_same_bits(dense_runs):
@@ -105,3 +107,11 @@ def test_jam_range_is_a_multiple_of_the_median_nearest_gap():
     assert jam_range(periodic) == pytest.approx(JAM_RANGE * 0.2, rel=1e-9)
     closed = Packing(grid, np.ones(len(grid)), np.zeros(3), np.full(3, 8.8), np.zeros(3, bool))
     assert jam_range(closed) == pytest.approx(JAM_RANGE * 0.2, rel=1e-9)
+
+
+def test_jam_schedule_fills_only_what_is_left_at_its_default(dense_reference):
+    _, packing = dense_reference
+    settings, d0 = jam_schedule(ReconstructSettings(reference="x"), packing, 200)
+    assert (settings.steps, settings.alpha, d0) == (JAM_TRIALS_PER_SPHERE * 200, JAM_ALPHA, jam_range(packing))
+    settings, d0 = jam_schedule(ReconstructSettings(reference="x", steps=5, alpha=3.0, d0=0.5), packing, 200)
+    assert (settings.steps, settings.alpha, d0) == (5, 3.0, 0.5)

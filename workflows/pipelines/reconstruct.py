@@ -84,7 +84,7 @@ from morphopack.workflows.pipelines.options import StructureInput
 from morphopack.workflows.pipelines.reference import Reference, load_reference, packing_reference, write_histogram_spec
 from morphopack.workflows.pipelines.dense_reference import BALL, load_ball_reference, reference_path
 from morphopack.workflows.pipelines.reconstruction_goals import noise_floor, report_settings, write_goals
-from morphopack.workflows.pipelines.reconstruction_start import (STARTS, choose_start, jam_range, jammed_start,
+from morphopack.workflows.pipelines.reconstruction_start import (STARTS, choose_start, jam_schedule, jammed_start,
                                                                  start_density)
 from morphopack.workflows.pipelines.two_point_control import CONTROLS, measured_distance, two_point_target
 from morphopack.workflows.pipelines.window_control import window_control
@@ -328,8 +328,9 @@ def reconstruct(settings: ReconstructSettings, out_dir, progress=True, reference
         choice = choose_start(settings.start, start_density(start_radii, volume))
         if choice.used == "jam":
             start, start_record = jammed_start(start_radii, lo, hi, periodic, choice.density, settings.seed)
-            if settings.d0 is None:
-                options["d0"] = jam_range(start)
+            settings, options["d0"] = jam_schedule(settings, start, radii.size)
+            options.update(steps=settings.steps, alpha=settings.alpha)
+            state["settings"] = asdict(settings)
         else:
             start, start_record = homogeneous_start(start_radii, lo, hi, periodic,
                                                     settings, progress, checkpointer, state, container)

@@ -22,18 +22,21 @@ the crystal (Q6 ≈ 0.47 against ≈ 0.02 for a random packing).
   from: the reference's, or D_sim of gap generation.
 
 A jammed start lies close to its jamming point, so the annealing translations
-of the default range d0 = R̄ are all refused. With a jammed start and no
-``d0`` given, the range is d0 = :data:`JAM_RANGE`·ḡ (:func:`jam_range`), ḡ the
-median gap between a sphere and its nearest neighbour
-(ḡ = median_i min_j (``|c_i − c_j|`` − r_i − r_j)): on the Finney reference
-(3444 spheres at p = 0.6386, ḡ ≈ 10⁻³ R) trials of 0.002–0.003 R are
-accepted 10–20 % of the time and bring the histogram distance from 0.68 to
-0.54 in 2000 trials per sphere, where 0.05 R is accepted 0.5 % of the time
-and 1 R never. These moves keep the density.
+of the default range d0 = R̄ are all refused. With a jammed start the
+schedule options left at their defaults are (:func:`jam_schedule`): range
+d0 = :data:`JAM_RANGE`·ḡ (:func:`jam_range`), ḡ the median gap between a
+sphere and its nearest neighbour (ḡ = median_i min_j (``|c_i − c_j|`` − r_i −
+r_j)), :data:`JAM_TRIALS_PER_SPHERE` trials per sphere and α =
+:data:`JAM_ALPHA`. On the Finney reference (3444 spheres at p = 0.6386,
+d0 = 0.0047 R) the distance falls from 0.986 to 0.633 in 2000 trials per
+sphere with α = 1 (acceptance 0.25), against 0.837 with the general defaults
+(100 per sphere, α = 2); trials of 0.05 R are accepted 0.5 % of the time and
+of 1 R never. These moves keep the density.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import sys
 import time
@@ -53,6 +56,9 @@ STARTS = ("auto", "lattice", "jam")
 LATTICE_LIMIT = 0.48
 #: Annealing range of a jammed start, in median nearest-neighbour gaps.
 JAM_RANGE = 3.0
+#: Annealing trials per sphere and decay rate α of a jammed start (defaults of :func:`jam_schedule`).
+JAM_TRIALS_PER_SPHERE = 2000
+JAM_ALPHA = 1.0
 #: Compressions tried in turn until one reaches the target: (Lubachevsky–Stillinger rate, seed offset).
 #: A slower compression jams denser (and, below ~3·10⁻³, starts to crystallise equal spheres).
 JAM_ATTEMPTS = ((DEFAULT_RATE, 0), (DEFAULT_RATE / 3.0, 0), (DEFAULT_RATE / 3.0, 1000), (DEFAULT_RATE / 10.0, 0))
@@ -179,6 +185,18 @@ def jam_range(packing: Packing) -> float:
     gaps = distance[:, 1:] - packing.radii[:, None] - packing.radii[index[:, 1:]]
     gap = float(np.median(gaps.min(axis=1)))
     return JAM_RANGE * gap if gap > 0 else JAM_RANGE * 1e-3 * mean
+
+
+def jam_schedule(settings, start: Packing, n: int):
+    """(settings, d0) for a jammed start (module docstring): ``steps`` and ``alpha`` left at None are set in the
+    settings (so that a resumed run rebuilds the same schedule); d0, when None, is :func:`jam_range` of the start.
+
+    ``n`` is the number of spheres annealed (the reference count).
+    """
+    settings = dataclasses.replace(
+        settings, steps=JAM_TRIALS_PER_SPHERE * int(n) if settings.steps is None else settings.steps,
+        alpha=JAM_ALPHA if settings.alpha is None else settings.alpha)
+    return settings, jam_range(start) if settings.d0 is None else settings.d0
 
 
 def start_density(radii, volume) -> float:
