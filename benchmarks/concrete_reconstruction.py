@@ -112,18 +112,19 @@ def main(argv=None) -> int:
                 continue
             b = curves(packing, mask)
             results.setdefault(method, []).append({
-                "packing": packing, "distance": record["final"]["distance"], "start": record["start"]["distance"],
+                "packing": packing, "start_packing": start, "distance": record["final"]["distance"], "start": record["start"]["distance"],
                 "after_deletion": record.get("deletion", {}).get("distance"), "density": record["final"]["density"],
                 "b_rms": float(np.mean([np.sqrt(np.mean((b.B[d] - ref_b.B[d]) ** 2)) for d in "xyz"])),
                 "b_anisotropy": b_anisotropy(b)["max"], "cpu_s": record["cpu_s"],
                 "h_start": heterogeneity(start, reference), "h_final": heterogeneity(packing, reference),
                 "acceptance": record["annealing"]["acceptance"]})
     ok = {m: [r for r in rows if "error" not in r] for m, rows in results.items()}
-    floor = []
+    floor, start_floor = [], []
     for a, b in itertools.combinations(ok.get("annealing", []), 2):
-        ha = local_number_histograms(a["packing"], reference.specs, mask=mask)
-        hb = local_number_histograms(b["packing"], reference.specs, mask=mask)
-        floor.append(histogram_distance(ha, hb, metric="emd"))
+        for key, out in (("packing", floor), ("start_packing", start_floor)):
+            ha = local_number_histograms(a[key], reference.specs, mask=mask)
+            hb = local_number_histograms(b[key], reference.specs, mask=mask)
+            out.append(histogram_distance(ha, hb, metric="emd"))
 
     def stat(rows, key):
         values = np.array([r[key] for r in rows if r.get(key) is not None], float)
@@ -153,7 +154,8 @@ def main(argv=None) -> int:
              markdown_table(header, rows), ""]
     if floor:
         lines += [f"Noise floor (EMD between the histograms of two annealing results of different seeds): "
-                  f"{fmt(np.mean(floor))} (over {len(floor)} pairs).", ""]
+                  f"{fmt(np.mean(floor))} (over {len(floor)} pairs); between their homogeneous starts: "
+                  f"{fmt(np.mean(start_floor))}.", ""]
     for method in methods[1:]:
         good = ok.get(method, [])
         if good and base:
