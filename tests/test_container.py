@@ -177,3 +177,16 @@ def test_interrupted_cylinder_reconstruction_resumes_bit_identical(tmp_path, mon
     reconstruct(settings, tmp_path / "cut", progress=False, resume=state, checkpoint_every=None)
     for name in ("packing.txt", "start.txt"):
         assert (tmp_path / "cut" / name).read_bytes() == (tmp_path / "full" / name).read_bytes()
+
+
+@pytest.mark.slow
+def test_gap_generation_from_a_dense_fraction_grows_its_start_in_the_cylinder(tmp_path):
+    specimen = random_implant(unequal_radii(250, 7), LO, HI, CLOSED, seed=7, container=CYLINDER)
+    mask = VoxelImage(cylinder_mask((40, 48, 48), 24.0, 24.0, 20.0), 0.5, 0.0)
+    reference = masked_reference(specimen, mask, CYLINDER, LO, HI, windows="4x4x8@2", source="specimen")
+    settings = ReconstructSettings(reference="specimen", steps=2000, mc_sweeps=10, seed=1, report=False, gap_from=0.5)
+    record = reconstruct(settings, tmp_path, progress=False, reference=reference, checkpoint_every=None)
+    assert record["start"]["implantation"] == "grown" and record["start"]["choice"]["used"] == "grown"
+    assert record["start"]["density"] == pytest.approx(0.5, abs=0.01)
+    final = read_packing(tmp_path / "packing.txt")
+    assert final.n == 250 and wholly_inside(final, 12.0, 12.0, 10.0) and no_overlap(final)

@@ -326,7 +326,7 @@ def reconstruct(settings: ReconstructSettings, out_dir, progress=True, reference
     if state["phase"] == "start":
         start_radii = radii if dense_radii is None else dense_radii
         choice = choose_start(settings.start, start_density(start_radii, volume))
-        if choice.used == "jam":
+        if choice.used == "jam" and container.is_box:  # in a cylinder start_packing grows the dense start
             start, start_record = jammed_start(start_radii, lo, hi, periodic, choice.density, settings.seed)
             settings, options["d0"] = jam_schedule(settings, start, radii.size)
             options.update(steps=settings.steps, alpha=settings.alpha)
@@ -335,6 +335,9 @@ def reconstruct(settings: ReconstructSettings, out_dir, progress=True, reference
             start, start_record = homogeneous_start(start_radii, lo, hi, periodic,
                                                     settings, progress, checkpointer, state, container)
         start_record["choice"] = choice.describe()
+        if choice.used == "jam" and not container.is_box:
+            start_record["choice"].update(used="grown", reason=f"{start_record['choice']['reason']}; in a "
+                                          f"{container.kind} container the dense start is grown (packing.starts)")
         counts = WindowCounts(start, reference.specs, mask=reference.mask)
         counts.set_reference(reference.targets, metric=settings.metric)
         control = window_control(counts)
