@@ -50,7 +50,7 @@ import numpy as np
 from morphopack.packing.errors import InputError
 from morphopack.packing.model import Packing
 
-from .order import contact_pairs, freud_system, radial_distribution, steinhardt_q6
+from .order import contact_pairs, freud_module, freud_system, radial_distribution, steinhardt_q6
 
 #: Contacts a frictionless sphere in 3D needs to be held (d + 1).
 MIN_CONTACTS = 4
@@ -160,8 +160,7 @@ def contact_network(packing: Packing, tolerance=TOLERANCE) -> ContactNetwork:
 
 def order_metrics(packing: Packing, bins=50) -> dict:
     """Q6, local q6 distribution, crystalline fraction and g(r) second peak (module docstring)."""
-    import freud
-
+    freud = freud_module()
     if packing.n <= 12:
         raise InputError(f"order metrics need more than 12 spheres, got {packing.n}")
     system = freud_system(packing)

@@ -26,6 +26,11 @@ computed with ``{"num_neighbors": k, "exclude_ii": True}``. A perfect FCC
 crystal gives Q6 = 0.57452; a disordered packing gives a small value that
 falls like N^(-1/2) (the mean of N weakly correlated q_6m(i));
 :func:`q6_random_reference` measures it for uniform random points.
+
+Reproducibility: freud sums in float32 over TBB threads, so with several
+threads the order of the sums, hence the last bits of Q6, changes from run to
+run (about 1e-8). Every freud call here goes through :func:`freud_module`,
+which runs freud on one thread: the same packing then gives the same bits.
 """
 
 from __future__ import annotations
@@ -41,9 +46,17 @@ from morphopack.packing.errors import InputError
 FCC_Q6 = 0.5745242597140699
 
 
+def freud_module():
+    """freud, set to one thread so that its float32 sums are bit-reproducible (module docstring)."""
+    import freud
+
+    freud.parallel.set_num_threads(1)
+    return freud
+
+
 def freud_system(packing):
     """(freud.box.Box, points float32 (N, 3)) for ``packing`` (see module docstring)."""
-    import freud
+    freud = freud_module()
 
     size = packing.box_size
     r_max = float(packing.radii.max()) if packing.n else 0.0
@@ -64,8 +77,7 @@ def _check_neighbours(packing, neighbours):
 
 
 def _steinhardt(packing, neighbours):
-    import freud
-
+    freud = freud_module()
     neighbours = _check_neighbours(packing, neighbours)
     compute = freud.order.Steinhardt(6, average=False, weighted=False)
     try:
@@ -127,9 +139,9 @@ def radial_distribution(packing, r_max, bins=200, region=None):
     spheres, and λ = N_inner / ``|inner region|``; freud normalises with N/V_box
     of its enlarged box, so its g is rescaled by (N / V_box) / λ.
     """
-    import freud
-
     from .twopoint import resolve_region
+
+    freud = freud_module()
 
     r_max = float(r_max)
     bins = int(bins)
@@ -206,8 +218,7 @@ def q6_random_reference(n, neighbours=12, seed=0, samples=1):
 
     A baseline for "disordered" at the same N. Returns an array of Q6 values.
     """
-    import freud
-
+    freud = freud_module()
     rng = np.random.default_rng(seed)
     side = float(n) ** (1.0 / 3.0)
     box = freud.box.Box.cube(side)

@@ -106,3 +106,12 @@ def test_radial_distribution():
     assert np.mean(g[(r > 4) & (r < 6)]) == pytest.approx(1.0, abs=0.08)
     with pytest.raises(InputError, match="half"):
         radial_distribution(crystal, r_max=crystal.box_size[0])
+
+
+def test_q6_and_rdf_same_bits_every_call():
+    """freud's float32 sums over threads would change the last bits from call to call: one thread keeps them."""
+    rng = np.random.default_rng(3)
+    packing = Packing(rng.uniform(0.0, 30.0, (8000, 3)), np.full(8000, 0.3), np.zeros(3), np.full(3, 30.0),
+                      np.ones(3, bool))
+    assert len({steinhardt_q6(packing).hex() for _ in range(6)}) == 1
+    assert len({radial_distribution(packing, 4.0)[1].tobytes() for _ in range(3)}) == 1
