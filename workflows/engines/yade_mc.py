@@ -154,7 +154,7 @@ def run_jam_in_yade(radii, *, periodic, rate, target_density, seed, workdir, yad
     """
     workdir = Path(workdir)
     workdir.mkdir(parents=True, exist_ok=True)
-    with atomic_path(workdir / RADII_NAME) as temporary, open(temporary, "wb") as handle:
+    with atomic_path(workdir / RADII_NAME) as tmp, open(tmp, "wb") as handle:
         np.save(handle, np.asarray(radii, dtype=np.float64), allow_pickle=False)
     params = {"description": JAM_NAME, "radii_file": RADII_NAME, "compression_rate": 0.0 if rate is None else rate,
               "density": target_density, "walls": not periodic, "seed": seed, "out_dir": "."}
