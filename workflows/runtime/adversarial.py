@@ -10,7 +10,8 @@ command line for the command, then up to five of those options on top
 (argparse keeps the last of a repeated option). Options that set the
 amount of work (sweeps, cells, steps, ...) draw from small and absurd values
 only, so that a clean run takes seconds: a legitimately long run is not a
-hang.
+hang (options that only set a run's duration, such as ``--sweeps``, stop
+short of 10⁹, a valid run of hours).
 
 :func:`run_case` runs one case in-process in a folder of inputs made by
 :func:`make_inputs` and classifies it (:class:`Outcome`):
@@ -83,6 +84,10 @@ WORK = {"sweeps", "cells", "n", "steps", "mc_sweeps", "tune_sweeps", "seeds", "r
         "track_every", "track_per_decade", "repeats", "jobs", "np", "max_chunks", "compact_steps", "relax_steps",
         "chunk", "rdf_bins", "neighbours", "steps_per_call", "sweeps_per_call", "blocks_per_seed", "pour", "show"}
 WORK_VALUES = ["0", "1", "2", "3", "-1", "0.5", "nan", "inf", "1e999", "1e-320", "1000000000", "abc"]
+#: Work options that only set how long a run lasts (1e9 sweeps is a valid run of hours, with its progress bar
+#: and checkpoints, not a hang): their values stop short of 1e9.
+DURATION = {"sweeps", "steps", "mc_sweeps", "tune_sweeps", "rsa_attempts", "equilibration", "samples", "spacing",
+            "compact_steps", "relax_steps", "repeats"}
 PATH_DESTS = {"output", "packing", "image", "reference", "start", "labels", "compare", "resume", "input", "scene",
               "radii_from", "mask", "radii"}
 _LEFTOVER = re.compile(r"^\.(.+\.tmp.*|previous-\d+.*|discarded-\d+.*|morphopack\.lock|morphopack-probe-.*)$")
@@ -128,6 +133,8 @@ def _odd_values(action):
     """Command-line words of the option's kind, at and beyond its edges (see the module docstring)."""
     if action.choices is not None:
         return st.one_of(st.sampled_from([str(c) for c in action.choices]), st.sampled_from(["", "none", "X"]))
+    if action.dest in DURATION:
+        return st.sampled_from([value for value in WORK_VALUES if value != "1000000000"])
     if action.dest in WORK:
         return st.sampled_from(WORK_VALUES)
     if action.type is Path or action.dest in PATH_DESTS:
