@@ -36,12 +36,9 @@ def test_generate_jam_in_yade_equals_embedded(tmp_path, extra):
         packings[engine] = (out / "packing.txt").read_bytes()
     assert packings["yade"] == packings["embedded"]
     yade, embedded = records["yade"], records["embedded"]
-    # the same contact network; freud's order metrics (float32 sums in threads) equal to rounding
-    network = ("jammed", "decided_by", "tolerance", "contacts", "rattlers", "backbone_contacts", "isostatic",
-               "z_backbone", "z_all", "contact_distribution", "pressure")
-    assert [yade["certificate"][k] for k in network] == [embedded["certificate"][k] for k in network]
+    # the same certificate to the last bit: contact network and freud's order metrics (run on one thread)
+    assert yade["certificate"] == embedded["certificate"]
     assert yade["certificate"]["jammed"]
-    assert yade["certificate"]["q6"] == pytest.approx(embedded["certificate"]["q6"], rel=1e-5)
     drop = {"wall_time"}
     assert {k: v for k, v in yade["jamming"].items() if k not in drop} == \
         {k: v for k, v in embedded["jamming"].items() if k not in drop}
