@@ -18,17 +18,26 @@ from morphopack.workflows.runtime.adversarial import BASE, classify, command_lin
 
 EXAMPLES = int(os.environ.get("MORPHOPACK_FUZZ_EXAMPLES", "25"))
 LIMIT = 60  # seconds per case: a clean case takes a few
+WARM_UP = 900  # seconds for a command's first run, which compiles its numba kernels on a cold cache
+
+
+def _outcome(argv, limit=LIMIT):
+    with tempfile.TemporaryDirectory(prefix="fuzz-") as folder:
+        make_inputs(folder)
+        return run_case(argv, folder, limit=limit)
 
 
 def _property(argv):
-    with tempfile.TemporaryDirectory(prefix="fuzz-") as folder:
-        make_inputs(folder)
-        outcome = run_case(argv, folder, limit=LIMIT)
+    outcome = _outcome(argv)
     assert outcome.kind == "clean", (argv, outcome)
 
 
 @pytest.mark.parametrize("command", sorted(BASE))
 def test_every_command_line_ends_cleanly(command):
+    # the base line first, valid and with its kernels compiled: a cold numba cache is not a hang
+    outcome = _outcome(BASE[command], limit=WARM_UP)
+    assert outcome.kind == "clean" and outcome.status == 0, (command, outcome)
+
     # derandomized: the same examples on every CI run (the random campaign is benchmarks/adversarial.py)
     @settings(max_examples=EXAMPLES, deadline=None, database=None, derandomize=True,
               suppress_health_check=[HealthCheck.too_slow])
@@ -37,14 +46,6 @@ def test_every_command_line_ends_cleanly(command):
         _property(argv)
 
     check()
-
-
-def test_the_base_lines_are_valid():
-    for name, argv in BASE.items():
-        with tempfile.TemporaryDirectory(prefix="fuzz-") as folder:
-            make_inputs(folder)
-            outcome = run_case(argv, folder, limit=LIMIT)
-        assert outcome.kind == "clean" and outcome.status == 0, (name, outcome)
 
 
 def test_classify_finds_what_is_wrong():
