@@ -74,6 +74,8 @@ import numpy as np
 
 from morphopack.analysis.resources import check_memory
 from morphopack.packing.errors import InputError
+from morphopack.packing.masks import erode as erode_mask
+from morphopack.packing.masks import voxel_index
 
 from . import _twopoint_kernel as _k
 
@@ -191,22 +193,16 @@ class MaskRegion:
         between voxel centres), so W⊖ ⊂ W eroded by ``margin``. No periodic
         axis allowed.
         """
-        from scipy import ndimage
-
         if np.any(periodic):
             raise InputError("a mask region needs a packing with no periodic axis")
-        mask = self.mask
-        data = np.pad(np.asarray(mask.data, bool), 1)
-        distance = ndimage.distance_transform_edt(data, sampling=mask.spacing)[1:-1, 1:-1, 1:-1]
-        keep = distance >= margin + float(np.linalg.norm(mask.voxel_size))
-        return MaskRegion(mask.with_data(keep))
+        return MaskRegion(self.mask.with_data(erode_mask(self.mask.data, self.mask.voxel_size, margin)))
 
     def volume(self):
         return float(np.count_nonzero(self.mask.data) * np.prod(self.mask.voxel_size))
 
     def contains(self, points):
         mask = self.mask
-        index = np.floor((np.asarray(points, float).reshape(-1, 3) - mask.origin) / mask.voxel_size).astype(np.int64)
+        index = voxel_index(points, mask.origin, mask.voxel_size)
         ok = np.all((index >= 0) & (index < mask.shape_xyz), axis=1)
         inside = np.zeros(len(index), bool)
         i, j, k = index[ok].T

@@ -72,6 +72,12 @@ def _draw_trial(rng, n, d, trial):
     trial[DX + 2] = gz * f
 
 
+
+@njit(cache=True, inline="always")
+def _accepted(change, strict, tol):
+    """The annealing's rule: Δd < −tol with ``strict`` (the paper's), else Δd ≤ tol."""
+    return change < -tol if strict else change <= tol
+
 @njit(cache=True)
 def _run(S, nbr, cells, ccount, cell_of, box, ncell, skin, margin, hmove, hstate, rng, n_moves, total,
          d0, alpha, strict, tol, epsilon, capacity, trial, counters, dist, record_every, rec_step, rec_dist,
@@ -132,12 +138,13 @@ def _run(S, nbr, cells, ccount, cell_of, box, ncell, skin, margin, hmove, hstate
             d2 = dist[1]
             change = delta
             if use_tp:
-                d2 = tpk.trial(i, tx, ty, tz, S, box, *tp)
-                change = delta + weight * (d2 - dist[1])
-            if strict:
-                accepted = change < -tol
-            else:
-                accepted = change <= tol
+                # d_2pt ≥ 0 bounds the change from below (the same float operations, rounding is monotone):
+                # a trial that fails with d_2pt = 0 fails, and its neighbourhood sums are not needed
+                change = delta + weight * (0.0 - dist[1])
+                if _accepted(change, strict, tol):
+                    d2 = tpk.trial(i, tx, ty, tz, S, box, *tp)
+                    change = delta + weight * (d2 - dist[1])
+            accepted = _accepted(change, strict, tol)
             if accepted:
                 if near:
                     S[i, 0] = tx
@@ -270,7 +277,7 @@ def delete_controlled(X, alive, target, hupdate, hstate, rng, strict, tol, dist,
             i = order[q]
             d, _ = hupdate(X[i], -1, *hstate)
             trials += 1
-            if (strict and d < -tol) or (not strict and d <= tol):
+            if _accepted(d, strict, tol):
                 made = _record_deletion(i, d, False, alive, dist, deleted, rec_dist, forced, made)
                 n_alive -= 1
                 any_deleted = True

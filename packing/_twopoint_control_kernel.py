@@ -9,9 +9,10 @@ axis e_a at the lag h is a sum of lens volumes over ordered pairs,
              V(|\mathbf c_j - \mathbf c_i - h\,\mathbf e_a|;\, r_i, r_j),
 
 (``analysis.twopoint``; "inner": every sphere in a periodic box, the
-centres in the box eroded by h_max + 2·r_max under minus-sampling; on a
-periodic axis every image of c_j, of which at most one reaches a lag when
-L_a > h_max + 4·r_max), so a
+centres in the box eroded by h_max + 2·r_max under minus-sampling, or in
+the eroded voxel mask ``inner`` of an observed region (:mod:`packing.masks`);
+on a periodic axis every image of c_j, of which at most one reaches a lag
+when L_a > h_max + 4·r_max), so a
 move of sphere k changes only the terms with i = k or j = k: the change is
 exact and costs O(neighbours × lags). Each lens volume is rounded to an
 integer number of quanta q = (4/3)π·r_max³·2⁻³² before it is summed, so the
@@ -36,9 +37,10 @@ periodic axes, so that no cell is visited twice in a small box).
 
 State tuple ``tp`` (the order of the arguments after ``box``)::
 
-    geo    (6, 3) float64  cell origin; cells per unit length; inner lo;
-                           inner hi (∓inf on periodic axes); [dh, q, q/|W|];
-                           [1/(p(1 − p)), 0, 0]
+    geo    (8, 3) float64  cell origin; cells per unit length; inner lo;
+                           inner hi (∓inf on periodic axes and with a mask);
+                           [dh, q, q/|W⊖|]; [1/(p(1 − p)), 0, 0]; mask
+                           origin; mask voxel size (inf: no mask)
     ncell  (3,)   int64    cells per axis
     period (3,)   bool     periodic axes
     offsets (M, 3) int64   cell offsets of the three bars
@@ -46,6 +48,9 @@ State tuple ``tp`` (the order of the arguments after ``box``)::
     nxt, prv, cell_of (N,) int64
     Q, dQ  (3, nh) int64   sums of quanta; the change of the pending trial
     ref    (3, nh) float64 reference B_a(h_k)
+    inner  (nz, ny, nx) bool  the eroded mask (one True voxel: no mask);
+                           a centre is inner iff it lies in the inner box
+                           and in a True voxel ⌊(x − origin)/v⌋
 
 with ``box`` the hard-sphere box rows of :mod:`packing._mc_kernel` (row 2:
 L, row 3: L/2, inf on closed axes) and ``S`` its sphere rows (x, y, z, r).
@@ -59,7 +64,7 @@ from numba import njit
 from ._mc_kernel import _mi
 
 # rows of geo
-ORIGIN, INV_CELL, INNER_LO, INNER_HI, LAGS, NORM = 0, 1, 2, 3, 4, 5
+ORIGIN, INV_CELL, INNER_LO, INNER_HI, LAGS, NORM, MASK_ORIGIN, MASK_VOXEL = 0, 1, 2, 3, 4, 5, 6, 7
 
 
 @njit(cache=True, inline="always")
@@ -117,9 +122,16 @@ def _pair(ux, uy, uz, ri, rj, dh, quantum, sign, Q, wraps):
 
 
 @njit(cache=True, inline="always")
-def _inner(x, y, z, geo):
-    return (x >= geo[INNER_LO, 0] and x <= geo[INNER_HI, 0] and y >= geo[INNER_LO, 1] and y <= geo[INNER_HI, 1]
-            and z >= geo[INNER_LO, 2] and z <= geo[INNER_HI, 2])
+def _inner(x, y, z, geo, inner):
+    if not (x >= geo[INNER_LO, 0] and x <= geo[INNER_HI, 0] and y >= geo[INNER_LO, 1] and y <= geo[INNER_HI, 1]
+            and z >= geo[INNER_LO, 2] and z <= geo[INNER_HI, 2]):
+        return False
+    i = int(np.floor((x - geo[MASK_ORIGIN, 0]) / geo[MASK_VOXEL, 0]))
+    j = int(np.floor((y - geo[MASK_ORIGIN, 1]) / geo[MASK_VOXEL, 1]))
+    k = int(np.floor((z - geo[MASK_ORIGIN, 2]) / geo[MASK_VOXEL, 2]))
+    if i < 0 or j < 0 or k < 0 or i >= inner.shape[2] or j >= inner.shape[1] or k >= inner.shape[0]:
+        return False
+    return inner[k, j, i]
 
 
 @njit(cache=True, inline="always")
@@ -133,7 +145,7 @@ def _cell_coord(x, a, geo, ncell):
 
 
 @njit(cache=True)
-def _contribution(k, x, y, z, sign, both, S, box, geo, ncell, period, offsets, head, nxt, Q):
+def _contribution(k, x, y, z, sign, both, S, box, geo, ncell, period, offsets, head, nxt, Q, inner):
     """sign × the terms of sphere k placed at (x, y, z) with every other sphere j.
 
     ``both``: the pairs (k, j) (if k is inner) and (j, k) (if j is inner),
@@ -142,7 +154,7 @@ def _contribution(k, x, y, z, sign, both, S, box, geo, ncell, period, offsets, h
     dh = geo[LAGS, 0]
     quantum = geo[LAGS, 1]
     rk = S[k, 3]
-    k_inner = _inner(x, y, z, geo)
+    k_inner = _inner(x, y, z, geo, inner)
     cx = _cell_coord(x, 0, geo, ncell)
     cy = _cell_coord(y, 1, geo, ncell)
     cz = _cell_coord(z, 2, geo, ncell)
@@ -173,7 +185,7 @@ def _contribution(k, x, y, z, sign, both, S, box, geo, ncell, period, offsets, h
                 uz = _mi(S[j, 2] - z, L2, h2)
                 if k_inner:
                     _pair(ux, uy, uz, rk, S[j, 3], dh, quantum, sign, Q, wraps)
-                if both and _inner(S[j, 0], S[j, 1], S[j, 2], geo):
+                if both and _inner(S[j, 0], S[j, 1], S[j, 2], geo, inner):
                     _pair(-ux, -uy, -uz, S[j, 3], rk, dh, quantum, sign, Q, wraps)
             j = nxt[j]
 
@@ -194,11 +206,11 @@ def distance_of(Q, dQ, ref, geo):
 
 
 @njit(cache=True)
-def trial(k, x, y, z, S, box, geo, ncell, period, offsets, head, nxt, prv, cell_of, Q, dQ, ref):
+def trial(k, x, y, z, S, box, geo, ncell, period, offsets, head, nxt, prv, cell_of, Q, dQ, ref, inner):
     """Two-point distance if sphere k moved to (x, y, z) (all others in place); the change stays in ``dQ``."""
     dQ[:, :] = 0
-    _contribution(k, S[k, 0], S[k, 1], S[k, 2], -1, True, S, box, geo, ncell, period, offsets, head, nxt, dQ)
-    _contribution(k, x, y, z, 1, True, S, box, geo, ncell, period, offsets, head, nxt, dQ)
+    _contribution(k, S[k, 0], S[k, 1], S[k, 2], -1, True, S, box, geo, ncell, period, offsets, head, nxt, dQ, inner)
+    _contribution(k, x, y, z, 1, True, S, box, geo, ncell, period, offsets, head, nxt, dQ, inner)
     return distance_of(Q, dQ, ref, geo)
 
 
@@ -224,7 +236,7 @@ def _link(k, c, head, nxt, prv, cell_of):
 
 
 @njit(cache=True)
-def accept(k, x, y, z, S, box, geo, ncell, period, offsets, head, nxt, prv, cell_of, Q, dQ, ref):
+def accept(k, x, y, z, S, box, geo, ncell, period, offsets, head, nxt, prv, cell_of, Q, dQ, ref, inner):
     """Apply the pending trial of :func:`trial`: Q += dQ and sphere k to the cell of (x, y, z).
 
     The caller moves ``S[k]`` itself.
@@ -248,10 +260,11 @@ def build(S, geo, ncell, head, nxt, prv, cell_of):
 
 
 @njit(cache=True)
-def recount(S, box, geo, ncell, period, offsets, head, nxt, prv, cell_of, Q, dQ, ref):
+def recount(S, box, geo, ncell, period, offsets, head, nxt, prv, cell_of, Q, dQ, ref, inner):
     """Q from scratch: the terms of every ordered pair (i inner, j ≠ i); returns the distance."""
     Q[:, :] = 0
     for i in range(S.shape[0]):
-        _contribution(i, S[i, 0], S[i, 1], S[i, 2], 1, False, S, box, geo, ncell, period, offsets, head, nxt, Q)
+        _contribution(i, S[i, 0], S[i, 1], S[i, 2], 1, False, S, box, geo, ncell, period, offsets, head, nxt, Q,
+                      inner)
     dQ[:, :] = 0
     return distance_of(Q, dQ, ref, geo)

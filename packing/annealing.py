@@ -204,7 +204,7 @@ class Annealing(TrialCounts):
         self._trial = np.zeros(5)
         self._counters = np.zeros(kernel.N_COUNTERS, np.int64)
         self._two_point = None if two_point is None else (two_point.B, two_point.dh, two_point.density,
-                                                          two_point.weight)
+                                                          two_point.weight, two_point.region)
         self._tp = self._two_point_state()
         self._dist = np.array([float(control.distance()), self._tp_distance()])
         self._initial = float(self._dist[0])

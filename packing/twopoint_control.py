@@ -20,9 +20,12 @@ dimensionless; W weighs it against the histogram distance.
 
 B is exact (lens volumes, :mod:`packing._twopoint_control_kernel`) and
 measured as ``analysis.twopoint.two_point_functions`` measures it: every
-periodic image (a periodic side must exceed h_max + 4·r_max); with a closed axis, centre-based minus-sampling in
-the box (spheres i with centre in the box eroded by h_max + 2·r_max,
-every j as partner, normaliser the eroded volume), h_max = (n_h − 1)·dh.
+periodic image (a periodic side must exceed h_max + 4·r_max); with a closed
+axis, centre-based minus-sampling (spheres i with centre in the observed
+region eroded by h_max + 2·r_max, every j as partner, normaliser the eroded
+volume |W⊖|), h_max = (n_h − 1)·dh. The observed region is the box, or the
+voxel mask of a specimen (its field of view, :attr:`TwoPointTarget.region`,
+eroded by :func:`packing.masks.erode` as the measurement erodes it).
 A trial costs two neighbourhood sums (the moved sphere at its old and new
 place, every partner within h_max + 2·r_max along an axis and 2·r_max across
 it), never a recount; the sums are integer quanta, so the incremental B
@@ -43,6 +46,7 @@ import numpy as np
 
 from . import _twopoint_control_kernel as kernel
 from .errors import InputError
+from .masks import erode
 
 #: Quantum of a lens volume: (4/3)π·r_max³ / 2**QUANTUM_BITS.
 QUANTUM_BITS = 32
@@ -62,12 +66,17 @@ class TwoPointTarget:
         Reference volume fraction p (the distance is in units of p(1 − p)).
     weight : float
         W ≥ 0; W = 0 records the distance without controlling by it.
+    region : tuple or None
+        The observed region W of a specimen as a voxel mask ``(mask, origin,
+        voxel_size)``: bool (nz, ny, nx), its lowest corner and voxel edges
+        (x, y, z, length units); None: the box.
     """
 
     B: np.ndarray
     dh: float
     density: float
     weight: float = 1.0
+    region: tuple | None = None
 
     def __post_init__(self):
         B = np.array(self.B, dtype=np.float64)
@@ -79,6 +88,8 @@ class TwoPointTarget:
                 raise InputError(f"two-point target: bad {name} {value!r}")
         B.setflags(write=False)
         object.__setattr__(self, "B", B)
+        if self.region is not None:
+            object.__setattr__(self, "region", _checked_region(self.region))
 
     @property
     def h_max(self) -> float:
@@ -86,24 +97,50 @@ class TwoPointTarget:
         return float(self.dh * (self.B.shape[1] - 1))
 
 
+def _checked_region(region) -> tuple:
+    try:
+        mask, origin, voxel = region
+        mask = np.array(mask, dtype=bool)
+        origin = np.array(origin, dtype=np.float64).reshape(3)
+        voxel = np.array(voxel, dtype=np.float64).reshape(3)
+    except (TypeError, ValueError):
+        raise InputError("two-point target: region must be (mask, origin, voxel_size)") from None
+    if mask.ndim != 3 or not mask.any() or not np.all(np.isfinite(origin)) or not np.all(np.isfinite(voxel) & (voxel > 0)):
+        raise InputError("two-point target: the region needs a 3D mask with a voxel, a finite origin and voxel "
+                         "edges > 0")
+    for array in (mask, origin, voxel):
+        array.setflags(write=False)
+    return mask, origin, voxel
+
+
 def check_box(target: TwoPointTarget, lo, hi, periodic, r_max) -> float:
-    """The volume ``|W⊖|`` of the box eroded for minus-sampling; InputError when the box cannot hold the lags.
+    """The volume ``|W⊖|`` of the observed region eroded for minus-sampling; InputError when it cannot hold the lags.
 
     A periodic side must exceed h_max + 4·r_max (so that at most one image
     of a pair reaches a lag); the box eroded by h_max + 2·r_max on its
-    closed axes must not be empty.
+    closed axes (or the region's mask, :func:`inner_mask`) must not be empty.
     """
+    return _inner_region(target, lo, hi, periodic, r_max)[0]
+
+
+def _inner_region(target, lo, hi, periodic, r_max) -> tuple:
+    """(|W⊖|, the eroded mask or None for the box) of :func:`check_box`."""
     lo, hi, periodic = np.asarray(lo, float), np.asarray(hi, float), np.asarray(periodic, bool)
+    if target.region is not None:
+        if np.any(periodic):
+            raise InputError("two-point control in a mask: the box must have no periodic axis")
+        inner = inner_mask(target, r_max)
+        return float(np.count_nonzero(inner) * np.prod(target.region[2])), inner
     length = hi - lo
     short = [a for a in range(3) if periodic[a] and length[a] <= target.h_max + 4.0 * r_max]
     if short:
         raise InputError(f"two-point control: the periodic side {'xyz'[short[0]]} = {length[short[0]]:.6g} must "
                          f"exceed h_max + 4 r_max = {target.h_max + 4.0 * r_max:.6g}; lower --hmax")
-    inner = length - 2.0 * np.where(periodic, 0.0, target.h_max + 2.0 * r_max)
-    if np.any(inner <= 0.0):
+    inner_length = length - 2.0 * np.where(periodic, 0.0, target.h_max + 2.0 * r_max)
+    if np.any(inner_length <= 0.0):
         raise InputError(f"two-point control: the box eroded by h_max + 2 r_max = {target.h_max + 2.0 * r_max:.6g} "
                          "on its closed axes is empty; lower --hmax")
-    return float(np.prod(inner))
+    return float(np.prod(inner_length)), None
 
 
 def kernel_state(target: TwoPointTarget, S, box, lo, hi, periodic) -> tuple:
@@ -123,7 +160,7 @@ def kernel_state(target: TwoPointTarget, S, box, lo, hi, periodic) -> tuple:
     length = hi - lo
     n = S.shape[0]
     r_max = float(S[:, 3].max())
-    volume = check_box(target, lo, hi, periodic, r_max)
+    volume, inner = _inner_region(target, lo, hi, periodic, r_max)
     reach = target.h_max + 2.0 * r_max
     margin = np.where(periodic, 0.0, reach)
     edge = 2.0 * r_max
@@ -133,21 +170,38 @@ def kernel_state(target: TwoPointTarget, S, box, lo, hi, periodic) -> tuple:
     width = length / ncell
     offsets = _bar_offsets(np.ceil(reach / width).astype(np.int64), ncell, periodic)
     quantum = 4.0 / 3.0 * math.pi * r_max**3 / 2.0**QUANTUM_BITS
-    geo = np.zeros((6, 3))
+    geo = np.zeros((8, 3))
     geo[kernel.ORIGIN] = lo
     geo[kernel.INV_CELL] = ncell / length
     geo[kernel.INNER_LO] = np.where(periodic, -np.inf, lo + margin)
     geo[kernel.INNER_HI] = np.where(periodic, np.inf, hi - margin)
     geo[kernel.LAGS] = (target.dh, quantum, quantum / volume)
     geo[kernel.NORM, 0] = 1.0 / (target.density * (1.0 - target.density))
+    geo[kernel.MASK_VOXEL] = np.inf
+    if inner is None:
+        inner = np.ones((1, 1, 1), bool)
+    else:  # the mask decides alone, as the measurement's MaskRegion does
+        geo[kernel.INNER_LO], geo[kernel.INNER_HI] = -np.inf, np.inf
+        geo[kernel.MASK_ORIGIN], geo[kernel.MASK_VOXEL] = target.region[1], target.region[2]
     nh = target.B.shape[1]
     cells = int(np.prod(ncell))
     state = (geo, ncell, periodic.copy(), offsets, np.full(cells, -1, np.int64), np.empty(n, np.int64),
              np.empty(n, np.int64), np.empty(n, np.int64), np.zeros((3, nh), np.int64), np.zeros((3, nh), np.int64),
-             np.array(target.B))
+             np.array(target.B), inner)
     kernel.build(S, *state[:2], *state[4:8])
     kernel.recount(S, box, *state)
     return state
+
+
+def inner_mask(target: TwoPointTarget, r_max) -> np.ndarray:
+    """The region's mask eroded by h_max + 2·r_max (:func:`packing.masks.erode`); InputError when empty."""
+    mask, _, voxel = target.region
+    reach = target.h_max + 2.0 * r_max
+    inner = erode(mask, voxel, reach)
+    if not inner.any():
+        raise InputError(f"two-point control: the mask eroded by h_max + 2 r_max = {reach:.6g} is empty; "
+                         "lower --hmax")
+    return inner
 
 
 def _bar_offsets(reach_cells, ncell, periodic):
@@ -163,9 +217,9 @@ def _bar_offsets(reach_cells, ncell, periodic):
 
 def empty_state() -> tuple:
     """A state of the kernel's types with no lag, for runs without two-point control."""
-    return (np.zeros((6, 3)), np.ones(3, np.int64), np.ones(3, bool), np.zeros((1, 3), np.int64),
+    return (np.zeros((8, 3)), np.ones(3, np.int64), np.ones(3, bool), np.zeros((1, 3), np.int64),
             np.full(1, -1, np.int64), np.empty(0, np.int64), np.empty(0, np.int64), np.empty(0, np.int64),
-            np.zeros((3, 0), np.int64), np.zeros((3, 0), np.int64), np.zeros((3, 0)))
+            np.zeros((3, 0), np.int64), np.zeros((3, 0), np.int64), np.zeros((3, 0)), np.ones((1, 1, 1), bool))
 
 
 def curves(state) -> np.ndarray:

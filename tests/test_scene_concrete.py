@@ -15,11 +15,12 @@ from morphopack.workflows.cli.scene import list_scenes, scene_path
 
 
 def short_scene(tmp_path):
-    """The packaged scene with few moves and annealing alone, writing into ``tmp_path/out``."""
+    """The packaged scene with few moves, annealing alone and under two-point control, writing into ``tmp_path/out``."""
     text = scene_path("concrete").read_text(encoding="utf-8")
     for old, new in (('output = "out/concrete"', f'output = "{(tmp_path / "out").as_posix()}"'),
                      ("mc_sweeps = 200", "mc_sweeps = 5"), ("steps = 100000", "steps = 3000"),
-                     ('    { output = "gaps", gap_from = 0.45 },\n', "")):
+                     ('    { output = "gaps", gap_from = 0.45 },\n', ""),
+                     ('control = "histograms,two-point" }', 'control = "histograms,two-point", steps = 15000 }')):
         assert old in text
         text = text.replace(old, new)
     path = tmp_path / "concrete.toml"
@@ -31,9 +32,16 @@ def test_concrete_scene_is_listed():
     assert any(line.split()[0] == "concrete" for line in list_scenes())
 
 
-def test_concrete_pipeline_end_to_end(tmp_path, concrete):
-    assert main(["run", str(short_scene(tmp_path)), "--no-progress"]) == 0
-    out = tmp_path / "out"
+@pytest.fixture(scope="module")
+def scene_out(tmp_path_factory, concrete):
+    """The outputs of the shortened scene, run once for the tests of this module."""
+    folder = tmp_path_factory.mktemp("concrete")
+    assert main(["run", str(short_scene(folder)), "--no-progress"]) == 0
+    return folder / "out"
+
+
+def test_concrete_pipeline_end_to_end(scene_out, concrete):
+    out = scene_out
     assert (out / "segmentation").is_dir()
     run = out / "annealing"
     record = json.loads((run / "run.json").read_text())
@@ -64,3 +72,18 @@ def test_concrete_pipeline_end_to_end(tmp_path, concrete):
     assert set(metrics["two_point"]["anisotropy"]) == {"reference", "start", "simulation"}
     for name in ("report.md", "slices.png", "twopoint_B.png", "granulometry.png", "histograms_12x12x24.png"):
         assert (run / name).is_file()
+
+
+def test_concrete_two_point_control_in_the_mask(scene_out):
+    """B(h) measured in the specimen's mask drives the annealing: exact sums, closer to the reference's B."""
+    out = scene_out
+    alone = json.loads((out / "annealing" / "metrics.json").read_text())["two_point"]
+    record = json.loads((out / "two-point" / "run.json").read_text())
+    metrics = json.loads((out / "two-point" / "metrics.json").read_text())["two_point"]
+    assert record["annealing"]["control"] == "histograms,two-point"
+    final = record["final"]
+    assert final["two_point_distance"] == pytest.approx(final["two_point_distance_incremental"], abs=1e-8)
+    assert metrics["rms"]["simulation"]["mean"] < 0.5 * metrics["rms"]["start"]["mean"]
+    assert metrics["rms"]["simulation"]["mean"] < alone["rms"]["simulation"]["mean"]
+    assert "in the mask of" in json.dumps(metrics["edge_correction"]["simulation"])
+    assert check_overlaps(read_packing(out / "two-point" / "packing.txt")).ok

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from morphopack.analysis.histograms import WindowCounts, local_number_histograms
+from morphopack.analysis.images import VoxelImage
 from morphopack.analysis.overlap import check_overlaps
 from morphopack.analysis.twopoint import two_point_functions
 from morphopack.packing import InputError, Packing
@@ -27,8 +28,26 @@ def fluid():
     return mc.packing
 
 
-def curves_of(packing, h_max=H_MAX):
-    tp = two_point_functions(packing, ("x", "y", "z"), h_max=h_max, dh=DH)
+@pytest.fixture(scope="module")
+def specimen():
+    """A closed box of 500 spheres cut to a z-axis cylinder, and the cylinder as a voxel mask (voxel 0.5)."""
+    mc = MonteCarlo(fcc_packing(0.35, 5), move="metropolis", seed=6, tune_sweeps=10)
+    mc.run(60)
+    fluid = mc.packing
+    centre, radius = (fluid.lo + fluid.hi) / 2.0, 0.5 * float(np.min(fluid.hi - fluid.lo))
+    lateral = np.hypot(*(fluid.centres[:, :2] - centre[:2]).T)
+    inside = ((lateral <= radius - fluid.radii) & np.all(fluid.centres[:, 2:] - fluid.radii[:, None] >= fluid.lo[2], 1)
+              & np.all(fluid.centres[:, 2:] + fluid.radii[:, None] <= fluid.hi[2], 1))
+    packing = Packing(fluid.centres[inside], fluid.radii[inside], fluid.lo, fluid.hi, [False, False, False])
+    voxel = 0.5
+    shape = np.ceil((fluid.hi - fluid.lo) / voxel).astype(int)[::-1]
+    z, y, x = np.indices(shape)
+    mask = np.hypot(fluid.lo[0] + (x + 0.5) * voxel - centre[0], fluid.lo[1] + (y + 0.5) * voxel - centre[1]) <= radius
+    return packing, VoxelImage(mask, voxel, fluid.lo)
+
+
+def curves_of(packing, h_max=H_MAX, mask=None):
+    tp = two_point_functions(packing, ("x", "y", "z"), h_max=h_max, dh=DH, region=mask)
     return np.stack([tp.B[a] for a in "xyz"]), tp.density
 
 
@@ -47,16 +66,19 @@ def closed_slab(packing):
     return Packing(packing.centres[inside], packing.radii[inside], packing.lo, packing.hi, [False, True, False])
 
 
-@pytest.mark.parametrize("closed, polydisperse", [(False, False), (True, False), (False, True)])
-def test_incremental_curves_equal_a_recount_and_the_lens_volume_sum(fluid, closed, polydisperse):
-    start = closed_slab(fluid) if closed else fluid
+@pytest.mark.parametrize("support, polydisperse", [("periodic", False), ("slab", False), ("periodic", True),
+                                                   ("cylinder mask", True)])
+def test_incremental_curves_equal_a_recount_and_the_lens_volume_sum(fluid, specimen, support, polydisperse):
+    start, mask = {"periodic": (fluid, None), "slab": (closed_slab(fluid), None), "cylinder mask": specimen}[support]
     if polydisperse:  # radii 0.6-1 R: unequal lens volumes
         radii = start.radii * np.random.default_rng(2).uniform(0.6, 1.0, start.n)
         start = Packing(start.centres, radii, start.lo, start.hi, start.periodic)
-    h_max = 1.5 if closed else H_MAX  # minus-sampling: the box eroded by h_max + 2 r_max must hold centres
-    B, p = curves_of(start, h_max)
+    h_max = H_MAX if support == "periodic" else 1.5  # minus-sampling: the eroded region must hold centres
+    B, p = curves_of(start, h_max, mask)
     S, box = rows(start)
-    state = twopoint_control.kernel_state(TwoPointTarget(0.9 * B, DH, p), S, box, start.lo, start.hi, start.periodic)
+    region = None if mask is None else (mask.data, mask.origin, mask.voxel_size)
+    state = twopoint_control.kernel_state(TwoPointTarget(0.9 * B, DH, p, region=region), S, box, start.lo, start.hi,
+                                          start.periodic)
     np.testing.assert_allclose(twopoint_control.curves(state), B, rtol=0, atol=1e-9)
     rng = np.random.default_rng(1)
     length = start.hi - start.lo
@@ -73,7 +95,7 @@ def test_incremental_curves_equal_a_recount_and_the_lens_volume_sum(fluid, close
     assert np.array_equal(sums, state[8])  # integer quanta: bit for bit
     assert distance == twopoint_control.distance(state)
     moved = Packing(S[:, :3].copy(), S[:, 3].copy(), start.lo, start.hi, start.periodic)
-    np.testing.assert_allclose(twopoint_control.curves(state), curves_of(moved, h_max)[0], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(twopoint_control.curves(state), curves_of(moved, h_max, mask)[0], rtol=0, atol=1e-9)
 
 
 def annealing(start, reference, weight, steps=3000, **options):

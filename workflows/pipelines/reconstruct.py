@@ -317,8 +317,9 @@ def reconstruct(settings: ReconstructSettings, out_dir, progress=True, reference
                                                "reference": reference}
     options = dict(steps=settings.steps, d0=settings.d0, alpha=settings.alpha, strict=settings.strict,
                    epsilon=settings.epsilon, seed=settings.seed)
-    if settings.control != CONTROLS[0] and not container.is_box:
-        raise InputError(f"--control two-point measures B(h) in the box, not in a {container.kind} container")
+    if settings.control != CONTROLS[0] and not container.is_box and reference.mask is None:
+        raise InputError(f"--control two-point measures B(h) in the box or a specimen's mask, not in a "
+                         f"{container.kind} container without one")
     two_point = two_point_target(reference, settings) if state["phase"] == "start" else None
     if two_point is not None:
         check_box(two_point, lo, hi, periodic, float(radii.max() if dense_radii is None else dense_radii.max()))
@@ -398,7 +399,7 @@ def reconstruct(settings: ReconstructSettings, out_dir, progress=True, reference
                        "distance_incremental": stats["distance"],
                        "distance_drift": abs(stats["distance"] - recount), "overlap_check": report.as_dict()}
     if run is not None and run.two_point_target is not None:
-        record["final"]["two_point_distance"] = measured_distance(run.two_point_target, final)
+        record["final"]["two_point_distance"] = measured_distance(run.two_point_target, final, reference.mask)
         record["final"]["two_point_distance_incremental"] = stats["two_point_distance"]
     record["wall_time_s"] = time.perf_counter() - began
     record["settings"] = asdict(settings)
