@@ -74,12 +74,16 @@ def _lens(d, sig, dl, inner):
         return 0.0
     if d <= dl:
         return inner
-    return np.pi * (sig - d) ** 2 * (d + 2.0 * sig - 3.0 * dl * (dl / d)) / 12.0
+    if dl == 0.0:  # equal radii: no division
+        return np.pi / 12.0 * (sig - d) ** 2 * (d + 2.0 * sig)
+    return np.pi / 12.0 * (sig - d) ** 2 * (d + 2.0 * sig - 3.0 * dl * (dl / d))
 
 
 @njit(cache=True, inline="always")
-def _axis_terms(a, along, rho2, sig, dl, inner, dh, quantum, sign, Q, wrap):
+def _axis_terms(a, along, rho2, sig, dl, inner, dh, per_quantum, sign, Q, wrap):
     """Add sign·⌊V/q⌉ at every lag h_k of axis a with ``|along − h_k|`` < √(σ² − ρ²), ``along`` and ``along + wrap``.
+
+    ``per_quantum`` is 1/q.
 
     ``wrap`` is the period L_a (0 on a closed axis): the minimum image
     ``along`` ≥ −L_a/2 may stand for the image ``along`` + L_a in the lag
@@ -88,13 +92,13 @@ def _axis_terms(a, along, rho2, sig, dl, inner, dh, quantum, sign, Q, wrap):
     if rho2 >= sig * sig:
         return
     w = np.sqrt(sig * sig - rho2)
-    _lag_terms(a, along, rho2, w, sig, dl, inner, dh, quantum, sign, Q)
+    _lag_terms(a, along, rho2, w, sig, dl, inner, dh, per_quantum, sign, Q)
     if wrap > 0.0:
-        _lag_terms(a, along + wrap, rho2, w, sig, dl, inner, dh, quantum, sign, Q)
+        _lag_terms(a, along + wrap, rho2, w, sig, dl, inner, dh, per_quantum, sign, Q)
 
 
 @njit(cache=True, inline="always")
-def _lag_terms(a, along, rho2, w, sig, dl, inner, dh, quantum, sign, Q):
+def _lag_terms(a, along, rho2, w, sig, dl, inner, dh, per_quantum, sign, Q):
     nh = Q.shape[1]
     k0 = int(np.floor((along - w) / dh))
     k1 = int(np.floor((along + w) / dh)) + 1
@@ -106,19 +110,19 @@ def _lag_terms(a, along, rho2, w, sig, dl, inner, dh, quantum, sign, Q):
         t = along - k * dh
         v = _lens(np.sqrt(t * t + rho2), sig, dl, inner)
         if v > 0.0:
-            Q[a, k] += sign * np.int64(np.rint(v / quantum))
+            Q[a, k] += sign * np.int64(np.rint(v * per_quantum))
 
 
 @njit(cache=True, inline="always")
-def _pair(ux, uy, uz, ri, rj, dh, quantum, sign, Q, wraps):
+def _pair(ux, uy, uz, ri, rj, dh, per_quantum, sign, Q, wraps):
     """The terms of one ordered pair with separation u = c_j − c_i (minimum image), along x, y and z."""
     sig = ri + rj
     dl = abs(ri - rj)
     m = min(ri, rj)
     inner = 4.0 / 3.0 * np.pi * m * m * m
-    _axis_terms(0, ux, uy * uy + uz * uz, sig, dl, inner, dh, quantum, sign, Q, wraps[0])
-    _axis_terms(1, uy, ux * ux + uz * uz, sig, dl, inner, dh, quantum, sign, Q, wraps[1])
-    _axis_terms(2, uz, ux * ux + uy * uy, sig, dl, inner, dh, quantum, sign, Q, wraps[2])
+    _axis_terms(0, ux, uy * uy + uz * uz, sig, dl, inner, dh, per_quantum, sign, Q, wraps[0])
+    _axis_terms(1, uy, ux * ux + uz * uz, sig, dl, inner, dh, per_quantum, sign, Q, wraps[1])
+    _axis_terms(2, uz, ux * ux + uy * uy, sig, dl, inner, dh, per_quantum, sign, Q, wraps[2])
 
 
 @njit(cache=True, inline="always")
@@ -152,7 +156,7 @@ def _contribution(k, x, y, z, sign, both, S, box, geo, ncell, period, offsets, h
     for a move; otherwise (k, j) only, for a recount.
     """
     dh = geo[LAGS, 0]
-    quantum = geo[LAGS, 1]
+    per_quantum = 1.0 / geo[LAGS, 1]
     rk = S[k, 3]
     k_inner = _inner(x, y, z, geo, inner)
     cx = _cell_coord(x, 0, geo, ncell)
@@ -184,9 +188,9 @@ def _contribution(k, x, y, z, sign, both, S, box, geo, ncell, period, offsets, h
                 uy = _mi(S[j, 1] - y, L1, h1)
                 uz = _mi(S[j, 2] - z, L2, h2)
                 if k_inner:
-                    _pair(ux, uy, uz, rk, S[j, 3], dh, quantum, sign, Q, wraps)
+                    _pair(ux, uy, uz, rk, S[j, 3], dh, per_quantum, sign, Q, wraps)
                 if both and _inner(S[j, 0], S[j, 1], S[j, 2], geo, inner):
-                    _pair(-ux, -uy, -uz, S[j, 3], rk, dh, quantum, sign, Q, wraps)
+                    _pair(-ux, -uy, -uz, S[j, 3], rk, dh, per_quantum, sign, Q, wraps)
             j = nxt[j]
 
 
