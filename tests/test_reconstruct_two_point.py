@@ -1,6 +1,7 @@
 """``reconstruct --control histograms,two-point``: run record, report, refusals, resume bit for bit."""
 
 import json
+import shutil
 
 import pytest
 
@@ -36,14 +37,24 @@ def test_run_records_the_two_point_distance_and_the_report_the_excess_integrals(
 
 
 def test_refusals(tmp_path, reference):
-    with pytest.raises(InputError, match="--engine yade anneals under histogram control only"):
-        _settings(reference, engine="yade").validate()
     with pytest.raises(InputError, match="two-point-weight"):
         _settings(reference, two_point_weight=-1.0).validate()
     with pytest.raises(InputError, match="unknown control"):
         ReconstructSettings(reference=reference, control="two-point").validate()
     with pytest.raises(InputError, match="periodic side"):  # default h_max = 10 R in a side of 11.5
         reconstruct(_settings(reference, hmax=None), tmp_path / "long", progress=False, checkpoint_every=None)
+
+
+@pytest.mark.yade
+@pytest.mark.skipif(shutil.which("yade") is None, reason="no yade on PATH")
+def test_yade_engine_gives_the_embedded_result_under_two_point_control(tmp_path, reference):
+    records = {engine: reconstruct(_settings(reference, engine=engine, steps_per_call=700), tmp_path / engine,
+                                   progress=False, checkpoint_every=None) for engine in ("embedded", "yade")}
+    assert (tmp_path / "embedded" / "packing.txt").read_bytes() == (tmp_path / "yade" / "packing.txt").read_bytes()
+    a, b = records["embedded"], records["yade"]
+    assert a["annealing"]["two_point_distance"] == b["annealing"]["two_point_distance"]
+    assert a["annealing"]["history"] == b["annealing"]["history"]
+    assert b["final"]["two_point_distance"] == pytest.approx(b["final"]["two_point_distance_incremental"], abs=1e-8)
 
 
 def test_interrupted_two_point_annealing_resumes_bit_identical(tmp_path, monkeypatch, reference):

@@ -1,5 +1,5 @@
 # -*- encoding=utf-8 -*-
-"""Annealing translations under histogram control as a YADE engine (Delarue & Jeulin, step 7).
+"""Annealing translations under histogram (and two-point) control as a YADE engine (Delarue & Jeulin, step 7).
 
 The spheres of a start packing are YADE bodies (periodic ``O.cell``, or six
 walls for a closed box); a PyRunner advances
@@ -12,7 +12,11 @@ distance between the local-number histograms of the reference and of the
 bodies does not increase (``strict``: decreases). The histograms are the
 incremental ones of ``analysis.histograms.WindowCounts``, injected into the
 kernel (``analysis._histogram_kernel.move``), so with the same start, seed
-and parameters the result equals the embedded run bit for bit.
+and parameters the result equals the embedded run bit for bit. With a
+``two_point_file`` a trial is judged on Δd_hist + W·Δd_2pt, d_2pt the
+distance between the reference and simulated B(h) along x, y, z
+(``packing.twopoint_control``, exact neighbourhood sums), as
+``morphopack reconstruct --control histograms,two-point`` judges it.
 
 Run (repository root, the project's interpreter so that YADE imports
 morphopack)::
@@ -46,6 +50,10 @@ strict           accept only decreasing distances
 epsilon          stop when the distance is at most epsilon
 seed             seed of the trials (and of a built start)
 steps_per_call   trials per PyRunner call (None: N/20)
+two_point_file   '' or an .npz of the two-point target: B (3, n_h), the
+                 reference's B(h) along x, y, z at h_k = k·dh; dh (length
+                 units); density p; weight W (``morphopack reconstruct``
+                 writes it)
 out_dir          output folder (created)
 
 Outputs in out_dir, named from ``O.tags['description']`` (a table line) or
@@ -71,6 +79,7 @@ with common.morphopack_imports():
     from morphopack.packing.annealing import Annealing, HistogramControl
     from morphopack.packing.montecarlo import MonteCarlo
     from morphopack.packing.polydisperse import implant
+    from morphopack.packing.twopoint_control import TwoPointTarget
 
 import yade.config
 
@@ -90,12 +99,13 @@ readParamsFromTable(
     epsilon=0.0,
     seed=0,
     steps_per_call=None,
+    two_point_file='',
     out_dir='out/annealing',
 )
 from yade.params import table
 
 NAMES = ('reference_file', 'region', 'windows', 'metric', 'packing_file', 'box', 'mc_sweeps', 'steps', 'd0',
-         'alpha', 'strict', 'epsilon', 'seed', 'steps_per_call', 'out_dir')
+         'alpha', 'strict', 'epsilon', 'seed', 'steps_per_call', 'two_point_file', 'out_dir')
 parameters = {name: getattr(table, name) for name in NAMES}
 if not table.reference_file:
     raise InputError("reference_file is required (a packing file, e.g. analysis/data/finney_packing.csv)")
@@ -132,8 +142,12 @@ counts.set_reference(targets, metric=table.metric)
 control = HistogramControl(move=_histogram_kernel.move, update=_histogram_kernel.update,
                            state=lambda: counts.kernel_state, capacity=lambda: counts.capacity_limit,
                            grow=counts.ensure_capacity, distance=counts.distance_to)
+two_point = None
+if table.two_point_file:
+    with np.load(table.two_point_file, allow_pickle=False) as saved:
+        two_point = TwoPointTarget(saved['B'], float(saved['dh']), float(saved['density']), float(saved['weight']))
 run = Annealing(start, control, steps=table.steps, d0=table.d0, alpha=table.alpha, strict=table.strict,
-                epsilon=table.epsilon, seed=table.seed)
+                epsilon=table.epsilon, seed=table.seed, two_point=two_point)
 
 # ------------------------------------------------------------------ scene
 origin = start.lo.copy()

@@ -28,7 +28,7 @@ hard-sphere structure whose local-number histograms match the reference's:
    result); with ``--control histograms,two-point`` the distance between
    the reference and simulated B(h) along x, y, z, weighted by
    ``--two-point-weight``, is added to the histogram distance
-   (:mod:`packing.twopoint_control`; embedded engine only);
+   (:mod:`packing.twopoint_control`; in YADE too, for a box);
 
 then an independent overlap check (k-d tree), a recount of the final
 histograms (the incremental distance must equal it), and the outputs in
@@ -60,7 +60,7 @@ from pathlib import Path
 
 import numpy as np
 
-from morphopack.analysis.atomic import atomic_write
+from morphopack.analysis.atomic import atomic_path, atomic_write
 from morphopack.analysis.formats import read_packing, write_packing
 from morphopack.analysis.histogram_distances import METRICS, histogram_distance
 from morphopack.analysis.histograms import WindowCounts, local_number_histograms
@@ -146,9 +146,6 @@ class ReconstructSettings:
             raise InputError(f"--two-point-weight must be a finite number >= 0, got {self.two_point_weight!r}")
         if not (isinstance(self.two_point_stride, int) and 1 <= self.two_point_stride <= 1000):
             raise InputError(f"--two-point-stride must be an integer in 1 … 1000, got {self.two_point_stride!r}")
-        if self.engine == "yade" and self.control != CONTROLS[0]:
-            raise InputError("--engine yade anneals under histogram control only; drop --control two-point or "
-                             "use --engine embedded")
         if self.density is not None and not (0.0 < self.density < 1.0):
             raise InputError(f"--density must lie in (0, 1), got {self.density!r}")
         if self.n is not None and not (isinstance(self.n, int) and self.n >= 1):
@@ -320,7 +317,9 @@ def reconstruct(settings: ReconstructSettings, out_dir, progress=True, reference
     if settings.control != CONTROLS[0] and not container.is_box and reference.mask is None:
         raise InputError(f"--control two-point measures B(h) in the box or a specimen's mask, not in a "
                          f"{container.kind} container without one")
-    two_point = two_point_target(reference, settings) if state["phase"] == "start" else None
+    # a resumed embedded annealing restores its own target; YADE is always handed it
+    fresh = state["phase"] == "start" or settings.engine == "yade"
+    two_point = two_point_target(reference, settings) if fresh else None
     if two_point is not None:
         check_box(two_point, lo, hi, periodic, float(radii.max() if dense_radii is None else dense_radii.max()))
 
@@ -379,7 +378,7 @@ def reconstruct(settings: ReconstructSettings, out_dir, progress=True, reference
         final, stats, history = run.packing, run.stats(), run.history
     else:
         final, stats, history = run_annealing_in_yade(current, reference, options, out / "yade",
-                                                      settings.steps_per_call)
+                                                      settings.steps_per_call, two_point=two_point)
     record["annealing"] = {**stats, "history": {k: np.asarray(v).tolist() for k, v in history.items()}}
 
     report = check_overlaps(final)
@@ -398,8 +397,9 @@ def reconstruct(settings: ReconstructSettings, out_dir, progress=True, reference
                        "distance": recount, "container_check": {"container": container.as_dict(), "outside": 0},
                        "distance_incremental": stats["distance"],
                        "distance_drift": abs(stats["distance"] - recount), "overlap_check": report.as_dict()}
-    if run is not None and run.two_point_target is not None:
-        record["final"]["two_point_distance"] = measured_distance(run.two_point_target, final, reference.mask)
+    target = run.two_point_target if run is not None else two_point
+    if target is not None:
+        record["final"]["two_point_distance"] = measured_distance(target, final, reference.mask)
         record["final"]["two_point_distance_incremental"] = stats["two_point_distance"]
     record["wall_time_s"] = time.perf_counter() - began
     record["settings"] = asdict(settings)
@@ -470,13 +470,14 @@ def _jsonable(value):
 
 # ---------------------------------------------------------------------- YADE engine
 def run_annealing_in_yade(start: Packing, reference: Reference, options, workdir, steps_per_call=None,
-                          yade="yade", timeout=None):
+                          yade="yade", timeout=None, two_point=None):
     """The annealing of ``start`` as a PyRunner engine in YADE (``yade_scripts/annealing.py``).
 
     The reference spheres, their window specs (region included) and metric
-    go to YADE as files and a one-line table; the script runs
-    :class:`packing.annealing.Annealing` with the same histogram controller, so
-    the result equals the embedded run bit for bit. Returns (final packing, stats, history).
+    go to YADE as files and a one-line table, and the two-point target
+    (``two_point``, a box one) as ``two_point.npz``; the script runs
+    :class:`packing.annealing.Annealing` with the same controllers, so the
+    result equals the embedded run bit for bit. Returns (final packing, stats, history).
     """
     workdir = Path(workdir)
     workdir.mkdir(parents=True, exist_ok=True)
@@ -490,6 +491,10 @@ def run_annealing_in_yade(start: Packing, reference: Reference, options, workdir
         if options.get(key) is not None:
             params[key] = options[key]
     params["strict"] = bool(options.get("strict", False))
+    if two_point is not None:
+        with atomic_path(workdir / "two_point.npz") as tmp:
+            np.savez(tmp, B=two_point.B, dh=two_point.dh, density=two_point.density, weight=two_point.weight)
+        params["two_point_file"] = "two_point.npz"
     if steps_per_call is not None:
         params["steps_per_call"] = int(steps_per_call)
     run_yade_script(YADE_SCRIPT, workdir, params, name="anneal", yade=yade, timeout=timeout,
