@@ -33,9 +33,11 @@ hard-sphere structure whose local-number histograms match the reference's:
 then an independent overlap check (k-d tree), a recount of the final
 histograms (the incremental distance must equal it), and the outputs in
 ``-o DIR``: ``packing.txt`` (YADE text) and ``packing.vtu``, ``start.txt``
-(the homogeneous start), ``reference_histograms.json`` (the targets, usable
-as a reference), ``run.json`` (settings, reference, every phase with its
-distance history, acceptance and time) and the validation report
+(the homogeneous start), ``reference_histograms.json`` (the targets, with a
+specimen's mask and container: usable as a reference that rebuilds the same
+specimen; :mod:`workflows.pipelines.reference`), ``run.json`` (settings,
+reference, every phase with its distance history, acceptance and time) and
+the validation report
 (``report.md``, PNGs, ``metrics.json``; :mod:`workflows.reconstruction_report`).
 
 Defaults keep the reference's box, periodicity, number of spheres and radii

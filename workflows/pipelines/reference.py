@@ -23,24 +23,46 @@ density and the granulometry (radius sample).
   units, with the box: the image's x, y extent and the cylinder's z ends.
 * **JSON histogram specification** (``*.json``, :data:`FORMAT`; written by
   :func:`write_histogram_spec`, e.g. ``reference_histograms.json`` of every
-  reconstruction): target histograms, box, count, density and radii.
-  Example::
+  reconstruction): target histograms, box, count, density and radii, and for
+  a specimen the mask the histograms were measured in and the container of
+  the reconstruction, so that reading the file back gives the reference it
+  was written from (the same histograms, box, mask and container; only the
+  spheres themselves are not kept). Example::
 
-      {"format": "morphopack.histograms", "version": 1,
+      {"format": "morphopack.histograms", "version": 2,
        "box": {"lo": [0, 0, 0], "hi": [20, 20, 20], "periodic": [true, true, true]},
        "n": 764, "density": 0.4,
        "radii": {"value": 1.0},            # or {"sample": [...]} or {"edges": [...], "weights": [...]}
+       "container": {"kind": "box"},       # or {"kind": "cylinder", "axis": "z", "cx": ..., "cy": ..., "radius": ...}
        "windows": [{"shape": [4, 4, 8], "step": 2, "orientation": "x",
                     "histogram": [0, 3, 17, ...]}, ...]}
 
   ``histogram[c]`` is the number of windows holding c centres (or any
-  weights proportional to it).
+  weights proportional to it). ``container`` (default the box) is
+  :meth:`packing.container.Container.as_dict`. A specimen's file adds
+  ``"mask"``: the bool image (z, y, x) whose windows wholly inside were
+  counted (:mod:`analysis.histograms`), in the reference's coordinates::
+
+      "mask": {"shape": [nz, ny, nx], "voxel_size": [vx, vy, vz], "origin": [ox, oy, oz],
+               "voxels": 1234, "encoding": "packbits-zlib-base64", "data": "eNrt..."}
+
+  ``data`` is the base64 text of the zlib-compressed bits of the array in C
+  order, eight voxels a byte, the first in the highest bit (``numpy.packbits``);
+  ``voxels`` (the number of voxels inside) checks it. Decoding needs only the
+  standard library and numpy::
+
+      bits = zlib.decompress(base64.b64decode(entry["data"]))
+      mask = np.unpackbits(np.frombuffer(bits, np.uint8), count=nz * ny * nx).reshape(nz, ny, nx)
+
+  Version 1 files (no container, no mask) read as before.
 """
 
 from __future__ import annotations
 
+import base64
 import json
 import math
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -49,7 +71,9 @@ import numpy as np
 from morphopack.analysis.atomic import atomic_write
 from morphopack.analysis.granulometry import grains_to_packing, measure_grains
 from morphopack.analysis.histograms import HistogramSet, WindowSpec, local_number_histograms, make_domain, window_specs
+from morphopack.analysis.images import VoxelImage
 from morphopack.analysis.masks import Cylinder, fit_cylinder, mask_for, parse_mask
+from morphopack.analysis.resources import check_memory
 from morphopack.packing.container import Container
 from morphopack.packing.errors import InputError
 from morphopack.packing.model import Packing
@@ -57,7 +81,9 @@ from morphopack.packing.polydisperse import draw_radii
 from morphopack.workflows.pipelines.options import StructureInput
 
 FORMAT = "morphopack.histograms"
-VERSION = 1
+VERSION = 2
+#: Encoding of a specimen's mask in a histogram specification (module docstring).
+MASK_ENCODING = "packbits-zlib-base64"
 
 
 # ---------------------------------------------------------------- target histograms (duck type of Histograms)
@@ -338,10 +364,12 @@ def write_histogram_spec(reference: Reference, path) -> None:
     doc = {
         "format": FORMAT, "version": VERSION, "source": reference.source,
         "box": {"lo": reference.lo.tolist(), "hi": reference.hi.tolist(), "periodic": reference.periodic.tolist()},
-        "n": reference.n, "density": reference.density, "radii": radii,
+        "n": reference.n, "density": reference.density, "radii": radii, "container": reference.container.as_dict(),
         "windows": [{"shape": list(h.spec.shape), "step": h.spec.step, "orientation": h.spec.orientation,
                      "histogram": [int(v) for v in h.histogram]} for h in reference.targets],
     }
+    if reference.mask is not None:
+        doc["mask"] = mask_entry(reference.mask)
     with atomic_write(path) as handle:
         json.dump(doc, handle, indent=1)
         handle.write("\n")
@@ -364,6 +392,9 @@ def read_histogram_spec(path, windows=None) -> Reference:
         raise InputError(f"{path}: not valid JSON ({error})") from None
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
         raise InputError(f"{path}: not a histogram specification (expected \"format\": \"{FORMAT}\")")
+    if doc.get("version", 1) not in range(1, VERSION + 1):
+        raise InputError(f"{path}: histogram specification version {doc.get('version')!r}; this morphopack reads "
+                         f"versions 1 … {VERSION}")
     box = _field(doc, "box", path)
     try:
         lo = np.array(box["lo"], float)
@@ -378,6 +409,7 @@ def read_histogram_spec(path, windows=None) -> Reference:
     if n < 1 or not (0 < density < 1):
         raise InputError(f"{path}: needs n >= 1 and 0 < density < 1, got n = {n}, density = {density}")
     radii = _spec_radii(doc.get("radii", {"value": 1.0}), n, path)
+    container, mask = _spec_field_of_view(doc, lo, hi, periodic, path)
     items = []
     for k, entry in enumerate(_field(doc, "windows", path)):
         try:
@@ -401,7 +433,63 @@ def read_histogram_spec(path, windows=None) -> Reference:
         items = [keys[(s.label, s.step, s.orientation)] for s in wanted]
     specs = [h.spec for h in items]
     return Reference(str(path), "histograms", TargetHistograms(tuple(items)), specs, lo, hi, periodic, n, density,
-                     radii, None, None, {"description": doc.get("source")})
+                     radii, None, None, {"description": doc.get("source")}, mask, container)
+
+
+def mask_entry(mask: VoxelImage) -> dict:
+    """The ``"mask"`` entry of a histogram specification (module docstring) of a bool VoxelImage."""
+    data = np.asarray(mask.data, bool)
+    bits = zlib.compress(np.packbits(data, axis=None).tobytes(), 9)
+    return {"shape": list(data.shape), "voxel_size": mask.voxel_size.tolist(), "origin": mask.origin.tolist(),
+            "voxels": int(np.count_nonzero(data)), "encoding": MASK_ENCODING,
+            "data": base64.b64encode(bits).decode("ascii")}
+
+
+def read_mask_entry(entry, path) -> VoxelImage:
+    """The bool VoxelImage of a ``"mask"`` entry (module docstring); InputError naming ``path`` if it is not one."""
+    if not isinstance(entry, dict) or entry.get("encoding") != MASK_ENCODING:
+        raise InputError(f"{path}: mask must be an object with \"encoding\": \"{MASK_ENCODING}\"")
+    try:
+        shape = tuple(int(v) for v in entry["shape"])
+        voxel_size, origin = np.array(entry["voxel_size"], float), np.array(entry["origin"], float)
+        voxels = int(entry["voxels"])
+        packed = base64.b64decode(entry["data"], validate=True)
+    except (KeyError, TypeError, ValueError) as error:
+        raise InputError(f"{path}: mask needs shape, voxel_size, origin, voxels and data ({error})") from None
+    if len(shape) != 3 or min(shape) < 1 or voxel_size.shape != (3,) or origin.shape != (3,):
+        raise InputError(f"{path}: mask needs a shape of 3 positive counts, 3 voxel sizes and 3 origin values")
+    size = math.prod(shape)
+    check_memory(2.0 * size, f"{path}: a mask of {shape} voxels")
+    expected = (size + 7) // 8
+    inflate = zlib.decompressobj()
+    try:
+        bits = inflate.decompress(packed, expected + 1)
+    except zlib.error as error:
+        raise InputError(f"{path}: mask data is not zlib-compressed ({error})") from None
+    if len(bits) != expected or not inflate.eof:
+        raise InputError(f"{path}: mask data does not hold the {size} voxels of its shape {list(shape)}")
+    data = np.unpackbits(np.frombuffer(bits, np.uint8), count=size).reshape(shape).astype(bool)
+    if int(np.count_nonzero(data)) != voxels or voxels == 0:
+        raise InputError(f"{path}: mask data holds {np.count_nonzero(data)} voxels inside, the file says {voxels} "
+                         "(and a mask needs at least one)")
+    return VoxelImage(data, voxel_size, origin)
+
+
+def _spec_field_of_view(doc, lo, hi, periodic, path):
+    """(Container, mask VoxelImage or None) of a histogram specification, checked against its box."""
+    entry = doc.get("container")
+    if entry is not None and not isinstance(entry, dict):
+        raise InputError(f"{path}: container must be an object (kind box or cylinder)")
+    container = Container.from_dict(entry)
+    container.check_box(lo, hi, periodic)
+    if doc.get("mask") is None:
+        return container, None
+    mask = read_mask_entry(doc["mask"], path)
+    if np.any(periodic):
+        raise InputError(f"{path}: a reference measured in a mask has no periodic axis")
+    if np.any(mask.hi <= lo) or np.any(mask.lo >= hi):
+        raise InputError(f"{path}: the mask [{mask.lo.tolist()}, {mask.hi.tolist()}] lies outside the box")
+    return container, mask
 
 
 def _spec_radii(entry, n, path):
