@@ -23,7 +23,7 @@ measured as ``analysis.twopoint.two_point_functions`` measures it: every
 periodic image (a periodic side must exceed h_max + 4·r_max); with a closed
 axis, centre-based minus-sampling (spheres i with centre in the observed
 region eroded by h_max + 2·r_max, every j as partner, normaliser the eroded
-volume |W⊖|), h_max = (n_h − 1)·dh. The observed region is the box, or the
+volume ``|W⊖|``), h_max = (n_h − 1)·dh. The observed region is the box, or the
 voxel mask of a specimen (its field of view, :attr:`TwoPointTarget.region`,
 eroded by :func:`packing.masks.erode` as the measurement erodes it).
 A trial costs two neighbourhood sums (the moved sphere at its old and new
@@ -124,7 +124,7 @@ def check_box(target: TwoPointTarget, lo, hi, periodic, r_max) -> float:
 
 
 def _inner_region(target, lo, hi, periodic, r_max) -> tuple:
-    """(|W⊖|, the eroded mask or None for the box) of :func:`check_box`."""
+    """(``|W⊖|``, the eroded mask or None for the box) of :func:`check_box`."""
     lo, hi, periodic = np.asarray(lo, float), np.asarray(hi, float), np.asarray(periodic, bool)
     if target.region is not None:
         if np.any(periodic):

@@ -89,7 +89,8 @@ def add_arguments(parser) -> None:
                    help="weight W of the two-point distance (RMS of B - B_ref per axis, summed, in units of "
                    "p(1-p)) against the histogram distance")
     g.add_argument("--two-point-stride", type=int, default=DEFAULTS.two_point_stride, metavar="S",
-                   help="two-point control at every S-th lag of the report (step S R/10): about S times cheaper")
+                   help="two-point control at every S-th lag of the report (step S R/10): fewer lens volumes per "
+                   "trial, the same neighbour search")
     g.add_argument("--engine", default=DEFAULTS.engine, choices=ENGINES,
                    help="annealing in this process, or as a PyRunner engine inside YADE (same kernel, same result)")
     g.add_argument("--steps-per-call", type=int, default=DEFAULTS.steps_per_call, help="yade: trials per PyRunner call")

@@ -8,8 +8,9 @@ reference, in the specimen's mask for an image reference) and handed to
 region where the simulation is observed too.
 The lags are those of the report (:mod:`workflows.pipelines.reconstruction_report`):
 h_k = k·R/10 up to h_max = ``--hmax`` (default 10·R), R the reference's mean radius;
-the control uses every ``--two-point-stride``-th of them (k = 0, s, 2s, …),
-which divides its cost by about s.
+the control uses every ``--two-point-stride``-th of them (k = 0, s, 2s, …):
+fewer lens volumes per trial, the same neighbour search, so the saving is
+modest (1.1–1.25× per evaluation at s = 5 in ``benchmarks/two_point_control.py``).
 """
 
 from __future__ import annotations
