@@ -8,7 +8,7 @@ converged up to 0.45, Q6 = 0.37 still after 10⁵ sweeps at 0.50), which agrees
 with hard-sphere freezing at 0.494 and melting at 0.545 (Hoover & Ree 1968,
 J. Chem. Phys. 49, 3609, DOI 10.1063/1.1670641). A denser reference (e.g.
 Finney's random close packing, p ≈ 0.64) reconstructed from a lattice keeps
-the crystal (Q6 ≈ 0.47 against ≈ 0.02 for a random packing).
+the crystal (Q6 ≈ 0.53 after 1000 sweeps, against ≈ 0.02 for a random packing).
 
 ``start`` of :class:`workflows.pipelines.reconstruct.ReconstructSettings`:
 
@@ -28,10 +28,12 @@ d0 = :data:`JAM_RANGE`·ḡ (:func:`jam_range`), ḡ the median gap between a
 sphere and its nearest neighbour (ḡ = median_i min_j (``|c_i − c_j|`` − r_i −
 r_j)), :data:`JAM_TRIALS_PER_SPHERE` trials per sphere and α =
 :data:`JAM_ALPHA`. On the Finney reference (3444 spheres at p = 0.6386,
-d0 = 0.0047 R) the distance falls from 0.986 to 0.633 in 2000 trials per
-sphere with α = 1 (acceptance 0.25), against 0.837 with the general defaults
-(100 per sphere, α = 2); trials of 0.05 R are accepted 0.5 % of the time and
-of 1 R never. These moves keep the density.
+seed 1, d0 = 0.0018 R) the distance falls from 0.849 to 0.616 in 2000 trials
+per sphere with α = 1 (acceptance 0.43), against 0.824 with the general
+defaults (100 per sphere, α = 2); over five seeds from 0.874 ± 0.20 to
+0.654 ± 0.15, against a noise floor of 0.868 ± 0.19
+(``benchmarks/results/finney_reconstruction.md``); trials of 0.05 R are
+accepted 0.5 % of the time and of 1 R never. These moves keep the density.
 """
 
 from __future__ import annotations
