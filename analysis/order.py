@@ -1,7 +1,8 @@
 r"""Order metrics of packings: Steinhardt Q6, g(r), coordination number.
 
 Q6 and g(r) are computed by freud (``freud.order.Steinhardt``,
-``freud.density.RDF``), the coordination number with a scipy k-d tree.
+``freud.density.RDF``), the coordination number with a scipy k-d tree
+(:func:`packing.contacts.contact_pairs`).
 
 freud needs a box centred on the origin; :func:`freud_system` shifts the
 centres by −(lo + hi)/2 and gives freud the packing box with its periodic
@@ -35,11 +36,9 @@ which runs freud on one thread: the same packing then gives the same bits.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
-from scipy.spatial import cKDTree
 
+from morphopack.packing.contacts import contact_pairs
 from morphopack.packing.errors import InputError
 
 #: Q6 of the perfect FCC crystal with 12 nearest neighbours.
@@ -169,36 +168,6 @@ def radial_distribution(packing, r_max, bins=200, region=None):
     rdf.compute((box, points), query_points=query, neighbors={"r_max": r_max, "exclude_ii": True}, reset=True)
     scale = (packing.n / box.volume) / (inner.sum() / volume)
     return np.asarray(rdf.bin_centers, float), np.asarray(rdf.rdf, float) * scale
-
-
-def contact_pairs(packing, tolerance=1e-6):
-    """Pairs (i < j) in contact: d_ij ≤ (r_i + r_j)·(1 + tolerance) (minimum image on periodic axes).
-
-    ``tolerance`` is *relative* to the contact distance r_i + r_j; overlapping
-    pairs (d < r_i + r_j) count as contacts.
-    """
-    if not (isinstance(tolerance, (int, float)) and math.isfinite(tolerance) and tolerance >= 0):
-        raise InputError(f"contact tolerance must be a finite number ≥ 0, got {tolerance!r}")
-    if packing.n < 2:
-        return np.zeros((0, 2), np.int64)
-    lengths = packing.box_size
-    periodic = packing.periodic
-    r_max = float(packing.radii.max())
-    local = packing.centres - packing.lo
-    reach = 2.0 * r_max * (1.0 + tolerance) * (1.0 + 1e-9)
-    extent = np.ptp(local, axis=0)
-    boxsize = np.where(periodic, lengths, 2.0 * extent + 2.0 * reach + 1.0)
-    shifted = np.where(periodic, np.mod(local, lengths), local - local.min(axis=0))
-    shifted[shifted >= boxsize] = 0.0
-    tree = cKDTree(shifted, boxsize=boxsize)
-    pairs = tree.query_pairs(reach, output_type="ndarray")
-    if not len(pairs):
-        return pairs.reshape(0, 2)
-    delta = packing.centres[pairs[:, 1]] - packing.centres[pairs[:, 0]]
-    delta = np.where(periodic, delta - lengths * np.rint(delta / lengths), delta)
-    distance = np.sqrt(np.einsum("ij,ij->i", delta, delta))
-    contact = (packing.radii[pairs[:, 0]] + packing.radii[pairs[:, 1]]) * (1.0 + tolerance)
-    return pairs[distance <= contact]
 
 
 def coordination_number(packing, tolerance=1e-6) -> float:
