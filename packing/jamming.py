@@ -53,11 +53,30 @@ Protocol (:func:`jam`)
        about 7·p, would lose 10⁻³ more), its former contacts within
        ``contact_tolerance`` (1.5 times the largest relative overlap of the
        jammed state) of touching.
+    5. **Certificate.** The packing returned is ``jammed`` only if its
+       contact network at ``contact_tolerance``, rattlers removed, is
+       isostatic (:func:`packing.contacts.contact_network`, the rule of
+       :func:`analysis.jamming_certificate.certify`, which therefore agrees
+       with ``jammed`` given ``contact_tolerance`` and ``pressure``). Force
+       balance to 10⁻² is not rigidity: at small N a balanced network is
+       sometimes still hypostatic, its soft modes relaxing slowly (N = 200,
+       20 seeds at each of the rates 1, 0.3, 0.1 and the quench, for equal
+       spheres, lognormal σ/⟨R⟩ = 0.2 and walled boxes: 6 of 240 runs;
+       equal spheres at rate 0.5, seed 66: 578 contacts < 580). Steps 3–4
+       then run again from the same jammed state, each balanced state of a
+       hypostatic network minimised on at force tolerances 10 times
+       smaller (to 10⁻⁶) until its overlapping network is isostatic, or
+       else counted as unjammed; a packing that still fails is returned
+       with ``jammed`` False and ``decided_by`` saying so.
 
-With ``target_density`` the compression stops at that fraction: FIRE removes
-every overlap there (unjammed: the radii are then set to give φ exactly), or,
-if the target lies above this packing's jamming point, the search of step 3
-returns the jammed packing below it (``target_reached`` False).
+With ``target_density`` the compression stops at that fraction (the thermal
+run at or just below it, then a rescale): FIRE removes every overlap there
+(unjammed: the radii are then set to give φ exactly, or short of it by
+3·δ/σ_ij relative, δ ≤ √(8·10⁻²⁰·N)·R̄ the largest overlap FIRE leaves
+below its zero-energy threshold: φ within 10⁻⁶ of the target for
+N ≤ 10⁵ and radii above 0.3·R̄), or, if the target lies above this
+packing's jamming point, the search of step 3 returns the jammed packing
+below it (``target_reached`` False). The result never exceeds the target.
 
 Units: internally the mean radius is 1 and the box is fixed; the packing is
 returned scaled so that its radii are the given ones (box and centres
@@ -74,6 +93,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import _jamming_kernel as kernel
+from .contacts import contact_network
 from .errors import InputError
 from .model import Packing, wrap_into_box
 
@@ -99,6 +119,7 @@ _FIRE_DT = 0.1
 _FIRE_DT_MAX = 0.5
 _FIRE_STEPS = 200_000  # per minimisation
 _SEARCH_LIMIT = 80
+_RIGID_DECADES = 4    # a balanced hypostatic network is minimised on at force tolerances down to 1e-4 of FORCE_TOLERANCE
 _SETTLE_SHRINK = 2.0  # step 4: relative radius shrink, in units of the mean relative overlap p
 _SETTLE_LEFT = 0.1    # step 4: FIRE drains until the largest overlap is below this times p·σ̄
 _SETTLE_STEPS = 5000
@@ -117,7 +138,9 @@ class JammingResult:
     density : float
         Volume fraction reached.
     jammed : bool
-        The packing is at its jamming point (see ``decided_by``).
+        The packing is at its jamming point: a jammed soft state and the
+        isostatic counting on the returned packing's contact network at
+        ``contact_tolerance`` (module docstring, step 5).
     decided_by : str
         How ``jammed`` was decided (one line).
     target_density : float or None
@@ -199,6 +222,8 @@ class _SoftSpheres:
         self.list_builds = 0
         self.overlap_floor = 0.0
         self.largest_stop = 0.0
+        self.force_tolerance = FORCE_TOLERANCE
+        self.rigid = False  # jammed states must have an isostatic force network (step 3's second search)
 
     @property
     def volume(self) -> float:
@@ -227,7 +252,7 @@ class _SoftSpheres:
         while True:
             status, steps = kernel.fire_minimise(self.x, self.r, self.box, self.skin, self.nbr, self.cnt,
                                                  self.x_ref, max_steps - total, ENERGY_ZERO * 4.0,
-                                                 self.overlap_floor, self.largest_stop, FORCE_TOLERANCE,
+                                                 self.overlap_floor, self.largest_stop, self.force_tolerance,
                                                  _FIRE_DT, _FIRE_DT_MAX, self.sums)
             total += steps
             self.list_builds += int(self.sums[6])
@@ -245,7 +270,7 @@ class _SoftSpheres:
         v -= v.mean(axis=0)
         growth = rate * math.sqrt(temperature) / 2.0
         steps_needed = math.log(density_stop / self.density) / (3.0 * math.log1p(growth * _MD_DT))
-        max_steps = int(steps_needed) + 10
+        max_steps = int(steps_needed)  # stops at or just below density_stop (a target is then met by a rescale)
         samples = np.zeros((max_steps // _SAMPLE_EVERY + 3, 3))
         written = 0
         taken = 0
@@ -272,6 +297,12 @@ class _SoftSpheres:
     def energy_per_sphere(self) -> float:
         """U/N in units of σ̄² (last kernel call)."""
         return float(self.sums[0] / len(self.r) / (2.0 * self.r.mean()) ** 2)
+
+    def network(self):
+        """Force network of the current state: its overlapping pairs and faces, rattlers removed."""
+        periodic = self.box[1] > 0.0
+        centres = np.where(periodic, self.x, np.clip(self.x, 0.0, self.box[0]))
+        return contact_network(Packing(centres, self.r, np.zeros(3), self.box[0], periodic), 0.0)
 
     def gap_ratio(self) -> float:
         """min d_ij/σ_ij (and face distance / r_i) of the current state (fresh lists)."""
@@ -341,7 +372,8 @@ def jam(radii, *, periodic=(True, True, True), rate=DEFAULT_RATE, target_density
         equal spheres); slower is denser and costs time ∝ 1/rate; None
         quenches the Poisson start at once (loosest).
     target_density : float, optional
-        Stop at this volume fraction if the packing is not jammed below it.
+        Stop at this volume fraction if the packing is not jammed below it
+        (module docstring: never above it, equal to it within 10⁻⁶ when reached).
     seed : int
         Seed of ``np.random.Generator(np.random.PCG64(seed))`` (start and
         velocities): same seed, same bits.
@@ -365,30 +397,55 @@ def jam(radii, *, periodic=(True, True, True), rate=DEFAULT_RATE, target_density
     runs = []
     thermal = np.zeros((0, 3))
 
-    def minimise(max_steps=_FIRE_STEPS):
-        status, steps = system.minimise(max_steps)
-        jammed = status == kernel.BALANCED or (status == kernel.STEP_LIMIT and system.sums[0] > 0)
-        runs.append((system.density, float(jammed), system.mean_overlap() if jammed else 0.0,
-                     system.energy_per_sphere(), steps, status))
-        return jammed
+    def minimise(max_steps=_FIRE_STEPS, decide=True):
+        """FIRE at the current radii: jammed (forces balanced, finite energy; isostatic if ``system.rigid``)."""
+        for decade in range(_RIGID_DECADES + 1):
+            system.force_tolerance = FORCE_TOLERANCE * 0.1**decade
+            status, steps = system.minimise(max_steps)
+            jammed = status == kernel.BALANCED or (status == kernel.STEP_LIMIT and system.sums[0] > 0)
+            floppy = jammed and decide and system.rigid and not system.network().isostatic
+            runs.append((system.density, float(jammed and not floppy), system.mean_overlap() if jammed and not floppy
+                         else 0.0, system.energy_per_sphere(), steps, status))
+            if not floppy or status != kernel.BALANCED:
+                break
+        system.force_tolerance = FORCE_TOLERANCE
+        return jammed and not floppy
+
+    def until_jammed():
+        """From an unjammed state: None with the system jammed above it, or the packing at the target."""
+        if target is None:
+            _compress_until_jammed(system, minimise)
+            return None
+        system.set_scale(system.scale * (target / system.density) ** (1.0 / 3.0) * (1.0 + 1e-9))
+        if minimise():
+            return None
+        return _finish(system, order, radii, per, began, runs, thermal, rate, seed, target, reached=True,
+                       exact_target=True)
+
+    def at_jamming(note=""):
+        p, how = _search(system, minimise)
+        opened = _settle(system, p, minimise)
+        return _finish(system, order, radii, per, began, runs, thermal, rate, seed, target,
+                       reached=None if target is None else False, pressure=p, how=how + note, opened=opened)
 
     jammed = minimise()
     if rate is not None and not jammed and (target is None or target > start):
         stop = 0.9 if target is None else target
         thermal = system.compress(rate, stop, seed + 1)
         jammed = minimise()
-    if target is not None and not jammed:
-        system.set_scale(system.scale * (target / system.density) ** (1.0 / 3.0) * (1.0 + 1e-9))
-        if not minimise():
-            return _finish(system, order, radii, per, began, runs, thermal, rate, seed, target, reached=True,
-                           exact_target=True)
-        jammed = True
-    if not jammed:
-        jammed = _compress_until_jammed(system, minimise)
-    p, how = _search(system, minimise)
-    opened = _settle(system, p, minimise)
-    return _finish(system, order, radii, per, began, runs, thermal, rate, seed, target,
-                   reached=None if target is None else False, pressure=p, how=how, opened=opened)
+    if not jammed and (reached := until_jammed()) is not None:
+        return reached
+    x_jammed, s_jammed = system.x.copy(), system.scale
+    result = at_jamming()
+    if result.jammed:
+        return result
+    # step 3 again from the same state, each balanced state minimised on until its force network is isostatic
+    system.x[:] = x_jammed
+    system.set_scale(s_jammed)
+    system.rigid = True
+    if not minimise() and (reached := until_jammed()) is not None:
+        return reached
+    return at_jamming(note=" (second search, every jammed state isostatic: the first ended hypostatic)")
 
 
 def _compress_until_jammed(system, minimise):
@@ -397,7 +454,7 @@ def _compress_until_jammed(system, minimise):
     while True:
         system.set_scale(system.scale * (1.0 + step) ** (1.0 / 3.0))
         if minimise():
-            return True
+            return
         if system.density > 0.9:
             raise InputError("no jamming below φ = 0.9: the radii cannot be packed by this generator")
         step *= 1.5
@@ -450,7 +507,7 @@ def _settle(system, p, minimise):
     shrink = _SETTLE_SHRINK * p
     system.set_scale(s_jammed * (1.0 - shrink))
     system.largest_stop = _SETTLE_LEFT * p * 2.0 * float(system.r.mean())
-    minimise(_SETTLE_STEPS)
+    minimise(_SETTLE_STEPS, decide=False)
     system.largest_stop = 0.0
     if system.scale * min(system.gap_ratio(), 1.0) > dense_jammed:
         return 1.0 / ratio - 1.0
@@ -489,6 +546,10 @@ def _finish(system, order, radii, per, began, runs, thermal, rate, seed, target,
     packing = Packing(centres, radii, np.zeros(3), box, per)
     if how is None:
         how = "unjammed: no contact left after minimisation at the target density"
+    else:  # the certificate's rule (analysis.jamming_certificate.certify) on the packing returned
+        network = contact_network(packing, tolerance)
+        counted = f"{network.counting()} at the contact tolerance {tolerance:.2g}"
+        how = f"{how}; {counted}" if network.isostatic else f"not jammed: {counted} ({how})"
     return JammingResult(
         packing=packing, density=packing.volume_fraction, jammed=how.startswith("jammed"), decided_by=how,
         target_density=target, target_reached=reached, pressure=float(pressure),

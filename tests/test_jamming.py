@@ -121,3 +121,57 @@ def test_touching_pairs_pass_the_independent_check(seed):
     report = check_overlaps(result.packing)
     assert report.ok and report.min_gap >= 0.0
     assert result.min_gap_ratio >= 1.0
+
+
+def _counting_holds(packing, tolerance):
+    """Isostatic counting by brute force: all pairs within (r_i + r_j)(1 + tol) and faces within tol·r_i,
+    spheres with < 4 contacts removed until none is left, then N_c ≥ 3·N_nr − t + 1."""
+    d = packing.centres[:, None, :] - packing.centres[None, :, :]
+    d = np.where(packing.periodic, d - packing.box_size * np.rint(d / packing.box_size), d)
+    touch = np.linalg.norm(d, axis=2) <= (packing.radii[:, None] + packing.radii[None, :]) * (1 + tolerance)
+    np.fill_diagonal(touch, False)
+    low = packing.centres - packing.lo - packing.radii[:, None]
+    high = packing.hi - packing.centres - packing.radii[:, None]
+    faces = (((low <= tolerance * packing.radii[:, None]).astype(int)
+              + (high <= tolerance * packing.radii[:, None])) * ~packing.periodic).sum(axis=1)
+    alive = np.ones(packing.n, bool)
+    while True:
+        degree = (touch & alive[None, :]).sum(axis=1) + faces
+        weak = alive & (degree < 4)
+        if not weak.any():
+            break
+        alive &= ~weak
+    contacts = touch[np.ix_(alive, alive)].sum() // 2 + faces[alive].sum()
+    return alive.any() and contacts >= 3 * alive.sum() - packing.periodic.sum() + 1
+
+
+@pytest.mark.parametrize("radii, periodic, rate, seed", [
+    ("1", True, 0.5, 66),  # its first search ended with 578 backbone contacts < 580
+    ("1", False, 0.3, 1), ("1", False, 0.1, 1),
+    ("lognormal:0.2", True, None, 5), ("lognormal:0.2", True, None, 18),
+])
+def test_jammed_is_the_certificate_where_force_balance_was_not_rigid(radii, periodic, rate, seed):
+    # force balance ended these searches on hypostatic networks: jam searches again until the counting holds
+    values = parse_distribution(radii).sample(200, seed=seed)
+    result = jam(values, periodic=(periodic,) * 3, rate=rate, seed=seed)
+    cert = certify(result.packing, tolerance=result.contact_tolerance, pressure=result.pressure, order=False)
+    assert result.jammed == cert.jammed == _counting_holds(result.packing, result.contact_tolerance)
+    assert result.jammed and result.pressure > 0
+    assert check_overlaps(result.packing, walls=not periodic).ok
+
+
+@pytest.mark.parametrize("radii, target", [("1", 0.6386), ("lognormal:0.2", 0.645)])
+def test_target_density_is_met_or_never_exceeded(radii, target):
+    reached = []
+    for seed in range(4):
+        result = jam(parse_distribution(radii).sample(200, seed=seed), target_density=target, seed=seed)
+        packing = result.packing
+        density = 4.0 / 3.0 * np.pi * np.sum(packing.radii**3) / np.prod(packing.hi - packing.lo)
+        assert check_overlaps(packing).ok
+        assert result.history["thermal"][-1, 1] <= target  # the compression stops at the target, not past it
+        if result.target_reached:
+            assert abs(density - target) <= 1e-6 and not result.jammed
+            reached.append(seed)
+        else:  # jammed below the target in this run's basin
+            assert result.jammed and density < target
+    assert reached == ([1] if radii == "1" else [0, 2, 3])  # seed 1 of "1" stopped at 0.63896 (10 steps past)
