@@ -61,8 +61,9 @@ Protocol (:func:`jam`)
        balance to 10⁻² is not rigidity: at small N a balanced network is
        sometimes still hypostatic, its soft modes relaxing slowly (N = 200,
        20 seeds at each of the rates 1, 0.3, 0.1 and the quench, for equal
-       spheres, lognormal σ/⟨R⟩ = 0.2 and walled boxes: 6 of 240 runs;
-       equal spheres at rate 0.5, seed 66: 578 contacts < 580). Steps 3–4
+       spheres, lognormal σ/⟨R⟩ = 0.2 and walled boxes: 7 of 240 runs;
+       equal spheres, 100 seeds at each of six rates from 1 to 0.03: 1 of
+       600, rate 0.03 seed 25 with 570 contacts < 571). Steps 3–4
        then run again from the same jammed state, each balanced state of a
        hypostatic network minimised on at force tolerances 10 times
        smaller (to 10⁻⁶) until its overlapping network is isostatic, or

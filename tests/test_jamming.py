@@ -146,7 +146,7 @@ def _counting_holds(packing, tolerance):
 
 
 @pytest.mark.parametrize("radii, periodic, rate, seed", [
-    ("1", True, 0.5, 66),  # its first search ended with 578 backbone contacts < 580
+    ("1", True, 0.03, 25),  # its first search ended with 570 backbone contacts < 571
     ("1", False, 0.3, 1), ("1", False, 0.1, 1),
     ("lognormal:0.2", True, None, 5), ("lognormal:0.2", True, None, 18),
 ])
@@ -156,7 +156,7 @@ def test_jammed_is_the_certificate_where_force_balance_was_not_rigid(radii, peri
     result = jam(values, periodic=(periodic,) * 3, rate=rate, seed=seed)
     cert = certify(result.packing, tolerance=result.contact_tolerance, pressure=result.pressure, order=False)
     assert result.jammed == cert.jammed == _counting_holds(result.packing, result.contact_tolerance)
-    assert result.jammed and result.pressure > 0
+    assert result.jammed and result.pressure > 0 and "second search" in result.decided_by
     assert check_overlaps(result.packing, walls=not periodic).ok
 
 
