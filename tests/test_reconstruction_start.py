@@ -66,6 +66,9 @@ def test_dense_reference_starts_jammed_and_keeps_its_density_exactly(dense_refer
     assert saved["start"]["choice"]["used"] == "jam"
     # the annealing range comes from the start's gaps, far below the default R; α of a jammed start
     assert record["annealing"]["d0"] < 0.1 and record["annealing"]["alpha"] == JAM_ALPHA
+    # the jam overshoots by JAM_MARGIN and is dilated back: room to move (a start held by its contacts has d0 ~ 1e-9)
+    assert record["start"]["dilation"] ** 3 > 1.0 + 1e-4 and record["annealing"]["d0"] > 1e-4
+    assert record["annealing"]["acceptance"] > 0.1
     assert record["settings"]["steps"] == 8000 and record["settings"]["alpha"] == JAM_ALPHA
 
 

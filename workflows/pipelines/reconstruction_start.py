@@ -67,6 +67,10 @@ JAM_ATTEMPTS = ((DEFAULT_RATE, 0), (DEFAULT_RATE / 3.0, 0), (DEFAULT_RATE / 3.0,
 #: Shortfall of the first jam below the target beyond which slower compressions are not tried (they gain
 #: about 0.01 in φ_J for equal spheres: 0.6440 → 0.6456 from rate 3·10⁻² to 10⁻², benchmarks/results/dense_packings.md).
 RETRY_WINDOW = 0.01
+#: The jam aims at the target × this, and the packing is dilated back to the target: every gap opens by at least
+#: (JAM_MARGIN)^(1/3) − 1 = 5·10⁻⁴ of its centre distance. A packing compressed exactly to a target it can reach
+#: is held by its contacts (gaps of 10⁻⁹ R, the annealing range d0 with them); this is the room for the moves.
+JAM_MARGIN = 1.0015
 #: Relative tolerance on the edges of a cubic box.
 _CUBE_TOLERANCE = 1e-9
 
@@ -111,14 +115,17 @@ def _cube_edge(lo, hi) -> float:
 def jammed_start(radii, lo, hi, periodic, density, seed) -> tuple:
     """A random hard-sphere start at ``density`` in the cube [lo, hi] from the jamming generator; (packing, record).
 
-    :func:`packing.jamming.jam` with ``target_density=density`` stops at the
-    target when it lies below the jamming point of its compression, or else
-    returns the jammed packing it reached (denser or looser than the target).
+    :func:`packing.jamming.jam` with ``target_density`` = ``density`` ×
+    :data:`JAM_MARGIN` stops there when it lies below the jamming point of its
+    compression, or else returns the jammed packing it reached (denser or
+    looser than the target).
     A looser one is tried again with the slower compressions of
     :data:`JAM_ATTEMPTS` (denser jamming points) until one is not looser
     (else the densest is kept), unless the first falls short by more than
-    :data:`RETRY_WINDOW` (a target no compression rate reaches). A denser packing is dilated about its corner (centres × λ, λ³ = p_jam / p,
-    radii kept: every gap grows, so it stays hard), which also maps its cube
+    :data:`RETRY_WINDOW` (a target no compression rate reaches). A denser
+    packing is dilated about its corner (centres × λ, λ³ = p_jam / p ≥ the
+    margin when the jam reached its aim; radii kept: every gap grows, so it
+    stays hard), which also maps its cube
     onto the simulation box; a looser one (the target is not reachable) keeps
     its own, larger cube and a warning says so. The box then grows by a few
     ulps if rounding put a pair 1 ulp inside contact (checked on the exact
@@ -140,8 +147,8 @@ def jammed_start(radii, lo, hi, periodic, density, seed) -> tuple:
     edge = _cube_edge(lo, hi)
     attempts, result = [], None
     for rate, offset in JAM_ATTEMPTS:
-        trial = jam(radii, periodic=tuple(bool(p) for p in periodic), rate=rate, target_density=density,
-                    seed=seed + offset)
+        trial = jam(radii, periodic=tuple(bool(p) for p in periodic), rate=rate,
+                    target_density=density * JAM_MARGIN, seed=seed + offset)
         attempts.append({"rate": rate, "seed": seed + offset, "density": trial.density,
                          "wall_time_s": trial.wall_time})
         if result is None or trial.density > result.density:
