@@ -28,10 +28,9 @@ d0 = :data:`JAM_RANGE`·ḡ (:func:`jam_range`), ḡ the median gap between a
 sphere and its nearest neighbour (ḡ = median_i min_j (``|c_i − c_j|`` − r_i −
 r_j)), :data:`JAM_TRIALS_PER_SPHERE` trials per sphere and α =
 :data:`JAM_ALPHA`. On the Finney reference (3444 spheres at p = 0.6386,
-seed 1, d0 = 0.0018 R) the distance falls from 0.849 to 0.616 in 2000 trials
-per sphere with α = 1 (acceptance 0.43), against 0.824 with the general
-defaults (100 per sphere, α = 2); over five seeds from 0.874 ± 0.20 to
-0.654 ± 0.15, against a noise floor of 0.868 ± 0.19
+seed 1, d0 = 0.0013 R) the distance falls from 0.802 to 0.650 in 2000 trials
+per sphere with α = 1 (acceptance 0.32); over five seeds from 0.844 ± 0.16 to
+0.673 ± 0.15, against a noise floor of 0.872 ± 0.20
 (``benchmarks/results/finney_reconstruction.md``); trials of 0.05 R are
 accepted 0.5 % of the time and of 1 R never. These moves keep the density.
 """
