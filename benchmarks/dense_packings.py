@@ -229,13 +229,16 @@ def plots(stem, rate_rows, packings):
 
 
 def scaling(a, b):
-    """One sentence: peak memory and steps of two default-rate rows, CPU time ∝ N^k, extrapolated to N = 10⁶."""
+    """Peak memory and steps of two default-rate rows, CPU time ∝ N^k, at (or extrapolated to) N = 10⁶."""
     exponent = math.log(b["cpu"] / a["cpu"]) / math.log(b["n"] / a["n"])
     t6 = b["cpu"] * (1e6 / b["n"]) ** exponent
     m6 = b["peak_mb"] * 1e6 / b["n"]
-    return (f"Peak RSS {a['peak_mb']:.0f} MB at N = {a['n']:,}, {b['peak_mb']:.0f} MB at N = {b['n']:,}; FIRE + MD "
-            f"steps {a['steps']:,} and {b['steps']:,}. CPU time ∝ N^{exponent:.2f}: N = 10⁶ would take about "
-            f"{t6 / 60:.0f} CPU min and {m6 / 1024:.1f} GB (extrapolated from these two points, not run).")
+    head = (f"Peak RSS {a['peak_mb']:.0f} MB at N = {a['n']:,}, {b['peak_mb']:.0f} MB at N = {b['n']:,}; FIRE + MD "
+            f"steps {a['steps']:,} and {b['steps']:,}. CPU time ∝ N^{exponent:.2f}")
+    if b["n"] >= 1e6:
+        return f"{head}: N = {b['n']:,} measured, {b['cpu'] / 60:.1f} CPU min and {b['peak_mb'] / 1024:.2f} GB."
+    return (f"{head}: N = 10⁶ would take about {t6 / 60:.0f} CPU min and {m6 / 1024:.1f} GB (extrapolated from "
+            "these two points, not run).")
 
 
 def large_only(machine, n, args):
