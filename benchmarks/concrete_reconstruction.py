@@ -206,7 +206,7 @@ def main(argv=None) -> int:
                 "seed": seed, "packing": packing, "start_packing": start, "distance": record["final"]["distance"],
                 "start": record["start"]["distance"], "after_deletion": record.get("deletion", {}).get("distance"),
                 "density": record["final"]["density"], "cpu_s": record["cpu_s"],
-                "d2": record["final"].get("two_point_distance", measured_distance(target, packing, mask)),
+                "d2": record["final"].get("two_point_distance", measured_distance(target, packing)),
                 "h_start": heterogeneity(start, reference), "h_final": heterogeneity(packing, reference),
                 "acceptance": a["acceptance"], "rate": a["trial_moves_per_s"], "anneal_s": a["wall_time_s"],
                 "fig": fig, "rec": recovered(fig, ref_fig)})

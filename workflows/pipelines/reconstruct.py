@@ -401,7 +401,7 @@ def reconstruct(settings: ReconstructSettings, out_dir, progress=True, reference
                        "distance_drift": abs(stats["distance"] - recount), "overlap_check": report.as_dict()}
     target = run.two_point_target if run is not None else two_point
     if target is not None:
-        record["final"]["two_point_distance"] = measured_distance(target, final, reference.mask)
+        record["final"]["two_point_distance"] = measured_distance(target, final)
         record["final"]["two_point_distance_incremental"] = stats["two_point_distance"]
     record["wall_time_s"] = time.perf_counter() - began
     record["settings"] = asdict(settings)

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from morphopack.analysis.images import VoxelImage
 from morphopack.analysis.twopoint import two_point_functions
 from morphopack.packing.errors import InputError
 from morphopack.packing.twopoint_control import TwoPointTarget
@@ -61,12 +62,13 @@ def two_point_target(reference, settings):
                           settings.two_point_weight, region)
 
 
-def measured_distance(target: TwoPointTarget, packing, mask=None) -> float:
+def measured_distance(target: TwoPointTarget, packing) -> float:
     """d_2pt of ``packing`` to ``target`` recounted by :func:`analysis.twopoint.two_point_functions` (independent check).
 
-    ``mask``: the specimen's mask (a VoxelImage) when the target has a region.
+    Measured in the target's region (a specimen's mask) when it has one.
     """
-    curves = two_point_functions(packing, ("x", "y", "z"), h_max=target.h_max, dh=target.dh, region=mask)
+    region = None if target.region is None else VoxelImage(target.region[0], target.region[2], target.region[1])
+    curves = two_point_functions(packing, ("x", "y", "z"), h_max=target.h_max, dh=target.dh, region=region)
     B = np.stack([curves.B[a] for a in "xyz"])
     rms = np.sqrt(np.mean((B - target.B) ** 2, axis=1))
     return float(rms.sum() / (target.density * (1.0 - target.density)))
