@@ -130,6 +130,8 @@ def _inner(x, y, z, geo, inner):
     if not (x >= geo[INNER_LO, 0] and x <= geo[INNER_HI, 0] and y >= geo[INNER_LO, 1] and y <= geo[INNER_HI, 1]
             and z >= geo[INNER_LO, 2] and z <= geo[INNER_HI, 2]):
         return False
+    if geo[MASK_VOXEL, 0] == np.inf:  # no mask: the box decides (no divisions on the hot path)
+        return True
     i = int(np.floor((x - geo[MASK_ORIGIN, 0]) / geo[MASK_VOXEL, 0]))
     j = int(np.floor((y - geo[MASK_ORIGIN, 1]) / geo[MASK_VOXEL, 1]))
     k = int(np.floor((z - geo[MASK_ORIGIN, 2]) / geo[MASK_VOXEL, 2]))
