@@ -11,6 +11,15 @@ Contact network, rattlers, isostaticity (:mod:`packing.contacts`)
     the same network on the packing it returns, so its ``jammed`` and this
     certificate at its ``contact_tolerance`` and ``pressure`` agree.
 
+Tolerance (:func:`certify`)
+    By default (``tolerance="auto"``) the packing's own contact scale: the
+    smallest relative gap tolerance, scanned 10 per decade from 10⁻⁷ to
+    10⁻², at which the rattler-free network is isostatic
+    (:func:`packing.contacts.isostatic_tolerance`), with the cumulative
+    contact number Z(tol) over the scan. A packing isostatic at none of them
+    is not jammed. A given number is used as it is (a generator that knows
+    its contact scale, such as :func:`packing.jamming.jam`, gives its own).
+
 ``is_jammed`` (:func:`certify`)
     True when the backbone is not empty, meets the counting bound, and —
     when a pressure (or mean relative overlap of the soft state it came
@@ -36,7 +45,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from morphopack.packing.contacts import MIN_CONTACTS, TOLERANCE, ContactNetwork, contact_network
+from morphopack.packing.contacts import (MIN_CONTACTS, SCAN_TOLERANCES, TOLERANCE, ContactNetwork, IsostaticScan,
+                                         contact_network, isostatic_tolerance)
 from morphopack.packing.errors import InputError
 from morphopack.packing.model import Packing
 
@@ -93,13 +103,17 @@ def second_peak(packing: Packing, bins=110) -> dict:
 
 @dataclass(frozen=True, eq=False)
 class JammingCertificate:
-    """Outcome of :func:`certify`: the network, the decision and the order metrics (``order`` may be None)."""
+    """Outcome of :func:`certify`: the network, the decision, the tolerance scan and the order metrics.
+
+    ``scan`` is None when the tolerance was given, ``order`` when not asked for.
+    """
 
     network: ContactNetwork
     jammed: bool
     decided_by: str
     pressure: float | None
     order: dict | None
+    scan: IsostaticScan | None = None
 
     def as_dict(self) -> dict:
         """JSON-ready summary for run records."""
@@ -108,6 +122,10 @@ class JammingCertificate:
             "jammed": self.jammed,
             "decided_by": self.decided_by,
             "tolerance": net.tolerance,
+            "tolerance_rule": "given" if self.scan is None else (
+                f"auto: the smallest of {len(self.scan.tolerances)} relative gap tolerances "
+                f"{self.scan.tolerances[0]:.0e} … {self.scan.tolerances[-1]:.0e} at which the backbone is isostatic"
+                + ("" if self.scan.tolerance is not None else " (none: the largest shown)")),
             "contacts": int(len(net.pairs) + len(net.walls)),
             "rattlers": int(net.rattler.sum()),
             "rattler_fraction": float(net.rattler.mean()),
@@ -120,24 +138,32 @@ class JammingCertificate:
             "contact_distribution": net.contact_distribution(),
             "pressure": self.pressure,
         }
+        if self.scan is not None:
+            out["contact_curve"] = {"tolerance": self.scan.tolerances.tolist(), "z_all": self.scan.z.tolist()}
         if self.order is not None:
             out.update(self.order)
         return out
 
 
-def certify(packing: Packing, tolerance=TOLERANCE, pressure=None, order=True) -> JammingCertificate:
+#: ``tolerance`` of :func:`certify` that finds the packing's own contact scale (module docstring).
+AUTO = "auto"
+
+
+def certify(packing: Packing, tolerance=AUTO, pressure=None, order=True) -> JammingCertificate:
     """Is ``packing`` jammed? Counting on the rattler-free network, and the pressure when given.
 
     Parameters
     ----------
     packing : Packing
         Hard spheres.
-    tolerance : float
-        Relative gap tolerance of a contact (default 1e-4). For a packing
-        of :func:`packing.jamming.jam` give its ``contact_tolerance``
-        (run.json: ``jamming.contact_tolerance``, about 10⁻³): the exact
-        overlap removal leaves the former force network within that gap,
-        beyond 1e-4, and with it this certificate equals ``jam``'s ``jammed``.
+    tolerance : float or "auto"
+        Relative gap tolerance of a contact (dimensionless, a fraction of
+        r_i + r_j). ``"auto"`` (default): the smallest of
+        :data:`packing.contacts.SCAN_TOLERANCES` (10⁻⁷ … 10⁻²) at which the
+        backbone is isostatic (module docstring), not jammed when there is
+        none. For a packing of :func:`packing.jamming.jam` its own
+        ``contact_tolerance`` (run.json: ``jamming.contact_tolerance``, about
+        10⁻³) gives the verdict of ``jam``'s ``jammed``.
     pressure : float, optional
         Pressure, or mean relative overlap, of the state the packing came
         from (e.g. ``JammingResult.pressure``); must be > 0 for jammed.
@@ -148,18 +174,27 @@ def certify(packing: Packing, tolerance=TOLERANCE, pressure=None, order=True) ->
     -------
     JammingCertificate
     """
-    net = contact_network(packing, tolerance)
+    scan = None
+    if isinstance(tolerance, str):
+        if tolerance != AUTO:
+            raise InputError(f"certificate tolerance must be a number or {AUTO!r}, got {tolerance!r}")
+        scan = isostatic_tolerance(packing, SCAN_TOLERANCES)
+        net = scan.network
+    else:
+        net = contact_network(packing, tolerance)
     if not net.isostatic:
-        jammed, how = False, f"not jammed: {net.counting()}"
+        where = "" if scan is None else f"not isostatic at any relative gap tolerance up to {net.tolerance:.0e}; there "
+        jammed, how = False, f"not jammed: {where}{net.counting()}"
     elif pressure is not None and not float(pressure) > 0.0:
         jammed, how = False, f"not jammed: counting holds but the pressure is {float(pressure):g}"
     else:
         jammed = True
         how = (f"jammed: {net.counting()} (Z_nr = {net.z_backbone:.3f})"
+               + ("" if scan is None else f", isostatic from a relative gap tolerance of {net.tolerance:.2g} on")
                + ("" if pressure is None else f", pressure {float(pressure):.2g} > 0"))
     return JammingCertificate(net, jammed, how, None if pressure is None else float(pressure),
-                              order_metrics(packing) if order else None)
+                              order_metrics(packing) if order else None, scan)
 
 
-__all__ = ["MIN_CONTACTS", "TOLERANCE", "ContactNetwork", "JammingCertificate", "certify", "contact_network",
+__all__ = ["AUTO", "MIN_CONTACTS", "TOLERANCE", "ContactNetwork", "JammingCertificate", "certify", "contact_network",
            "order_metrics", "second_peak"]

@@ -3,10 +3,11 @@
 For each generator and protocol: N, wall and CPU time (CPU of this process,
 or of the peer's child process: the machine is shared, so the CPU ratio to
 PackingGeneration is the comparison to read), volume fraction φ, global Q6,
-Z among non-rattlers and rattler fraction (analysis.jamming_certificate:
-contacts within the relative gap ``contact_tolerance`` that jam reports
-for its packings, 1e-3 for the peers, whose compressions stop at a finite
-pressure), crystalline fraction (ten Wolde) and
+Z among non-rattlers and rattler fraction (analysis.jamming_certificate
+with its automatic tolerance, the one rule for every generator: contacts
+within the smallest relative gap, 1e-7 … 1e-2, at which the rattler-free
+network is isostatic, given in the table; none: not jammed, Z at 1e-2),
+Z of all spheres at that tolerance, crystalline fraction (ten Wolde) and
 the smallest gap / mean diameter (analysis.overlap.check_overlaps; negative:
 overlap). All packings periodic, monodisperse unless said.
 
@@ -82,12 +83,12 @@ def children_cpu() -> float:
     return usage.ru_utime + usage.ru_stime
 
 
-def measure(name, protocol, packing, wall, cpu, extra=None, tolerance=1e-3):
-    """One table row (dict) of a packing; contacts within ``tolerance`` (relative gap)."""
-    cert = certify(packing, tolerance=tolerance).as_dict()
+def measure(name, protocol, packing, wall, cpu, extra=None):
+    """One table row (dict) of a packing, certified at its own contact scale (the automatic tolerance)."""
+    cert = certify(packing).as_dict()
     report = check_overlaps(packing)
     row = {"generator": name, "protocol": protocol, "n": packing.n, "wall": wall, "cpu": cpu,
-           "phi": packing.volume_fraction,
+           "phi": packing.volume_fraction, "tolerance": cert["tolerance"], "z_all": cert["z_all"],
            "q6": cert["q6"], "z_nr": cert["z_backbone"], "rattlers": cert["rattler_fraction"],
            "crystalline": cert["crystalline_fraction"], "jammed": cert["jammed"],
            "min_gap": report.min_gap / (2.0 * float(packing.radii.mean()))}
@@ -105,8 +106,8 @@ def run_jam(n, rate, seed, radii="1"):
     if radii != "1":
         label += f", radii {radii}"
     extra = {"rate": rate, "peak_mb": rss_mb()[1], "steps": result.steps["md"] + result.steps["fire"]}
-    return result, measure("morphopack jam", label, result.packing, result.wall_time, cpu, extra,
-                           tolerance=result.contact_tolerance)
+    extra["jam_jammed"] = result.jammed
+    return result, measure("morphopack jam", label, result.packing, result.wall_time, cpu, extra)
 
 
 def packing_generation_binary(tarball, cache):
@@ -190,16 +191,36 @@ def run_liggghts(n, seed):
 
 
 def table(rows):
-    header = ["generator", "protocol", "N", "wall (s)", "CPU (s)", "CPU × PG", "φ", "Q6", "Z_nr", "rattlers",
-              "crystalline", "min gap / d", "jammed"]
+    header = ["generator", "protocol", "N", "wall (s)", "CPU (s)", "CPU × PG", "φ", "Q6", "contact tolerance",
+              "Z (all)", "Z_nr", "rattlers", "crystalline", "min gap / d", "jammed"]
     peer = next((r for r in rows if r["generator"].startswith("PackingGeneration")), None)
     body = []
     for r in rows:
         ratio = f"{r['cpu'] / peer['cpu']:.2f}" if peer and r["n"] == peer["n"] else "–"
         body.append([r["generator"], r["protocol"], f"{r['n']:,}", f"{r['wall']:.1f}", f"{r['cpu']:.1f}", ratio,
-                     f"{r['phi']:.4f}", f"{r['q6']:.3f}", f"{r['z_nr']:.2f}", f"{r['rattlers']:.3f}",
+                     f"{r['phi']:.4f}", f"{r['q6']:.3f}",
+                     f"{r['tolerance']:.1e}" if r["jammed"] else f"none ≤ {r['tolerance']:.0e}", f"{r['z_all']:.2f}",
+                     "– (no backbone)" if math.isnan(r["z_nr"]) else f"{r['z_nr']:.2f}", f"{r['rattlers']:.3f}",
                      f"{r['crystalline']:.3f}", f"{r['min_gap']:.1e}", "yes" if r["jammed"] else "no"])
-    return markdown_table(header, body, align="ll" + "r" * 10 + "l")
+    return markdown_table(header, body, align="ll" + "r" * 12 + "l")
+
+
+def remarks(rows):
+    """Notes on rows a reader would question: a jam run the certificate disagrees with, a packing not jammed."""
+    notes = []
+    for r in rows:
+        if "jam_jammed" in r and r["jam_jammed"] != r["jammed"]:
+            notes.append(f"{r['generator']}, {r['protocol']}: jam said jammed = {r['jam_jammed']} at its own "
+                         f"tolerance, the certificate {r['jammed']} at {r['tolerance']:.1e}")
+        if not r["jammed"]:
+            backbone = ("no backbone" if math.isnan(r["z_nr"])
+                        else f"Z_nr {r['z_nr']:.2f} among the {1 - r['rattlers']:.1%} non-rattlers")
+            why = (" A frictional packing holds with fewer contacts (down to d + 1 = 4 at infinite friction): "
+                   "not jammed as a frictionless packing is what it should be." if "friction" in r["protocol"] else "")
+            notes.append(f"{r['generator']} ({r['n']:,} spheres): isostatic at no contact tolerance up to "
+                         f"{r['tolerance']:.0e}; there {backbone}, short of the 3·N_nr − 2 contacts a frictionless "
+                         f"backbone needs (Z_nr ≈ 2d = 6).{why}")
+    return notes
 
 
 def plots(stem, rate_rows, packings):
@@ -296,7 +317,7 @@ def main(argv=None):
     def report(final=False):
         """Write the table so far (each stage rewrites it: a stopped run keeps what it measured)."""
         text = [f"# Dense random packings (N = {n:,}, periodic)", "", machine.line(), "", table(rows), ""]
-        text += [f"- {note}" for note in notes]
+        text += [f"- {note}" for note in notes + remarks(rows)]
         if large is not None:
             text += ["", scaling(next(r for r in rate_rows if r["rate"] == DEFAULT_RATE), large)]
         if final:

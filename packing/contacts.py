@@ -45,34 +45,73 @@ MIN_CONTACTS = 4
 TOLERANCE = 1e-4
 
 
+def _check_tolerance(tolerance) -> None:
+    if not (isinstance(tolerance, (int, float)) and math.isfinite(tolerance) and tolerance >= 0):
+        raise InputError(f"contact tolerance must be a finite number ≥ 0, got {tolerance!r}")
+
+
+@dataclass(frozen=True, eq=False)
+class _Near:
+    """Pairs and faces within a relative gap ``tolerance`` (filtered again for any smaller one).
+
+    ``distance`` and ``contact`` (= r_i + r_j) of each pair (i < j); ``walls``
+    (sphere, axis) of the faces, ``wall_gap`` the gap to the face and
+    ``wall_radius`` r_i (the face counts when gap ≤ tol·r_i).
+    """
+
+    pairs: np.ndarray
+    distance: np.ndarray
+    contact: np.ndarray
+    walls: np.ndarray
+    wall_gap: np.ndarray
+    wall_radius: np.ndarray
+
+    def within(self, tolerance):
+        """(pairs, walls) in contact at ``tolerance`` ≤ the one they were gathered at."""
+        pairs = self.pairs[self.distance <= self.contact * (1.0 + tolerance)]
+        return pairs, self.walls[self.wall_gap <= tolerance * self.wall_radius]
+
+
+def _near(packing, tolerance) -> _Near:
+    """Every pair and face of ``packing`` within the relative gap ``tolerance`` (module docstring)."""
+    pairs = np.zeros((0, 2), np.int64)
+    distance = np.zeros(0)
+    if packing.n >= 2:
+        lengths = packing.box_size
+        periodic = packing.periodic
+        local = packing.centres - packing.lo
+        reach = 2.0 * float(packing.radii.max()) * (1.0 + tolerance) * (1.0 + 1e-9)
+        extent = np.ptp(local, axis=0)
+        boxsize = np.where(periodic, lengths, 2.0 * extent + 2.0 * reach + 1.0)
+        shifted = np.where(periodic, np.mod(local, lengths), local - local.min(axis=0))
+        shifted[shifted >= boxsize] = 0.0
+        pairs = np.asarray(cKDTree(shifted, boxsize=boxsize).query_pairs(reach, output_type="ndarray"),
+                           dtype=np.int64).reshape(-1, 2)
+        delta = packing.centres[pairs[:, 1]] - packing.centres[pairs[:, 0]]
+        delta = np.where(periodic, delta - lengths * np.rint(delta / lengths), delta)
+        distance = np.sqrt(np.einsum("ij,ij->i", delta, delta))
+    contact = packing.radii[pairs[:, 0]] + packing.radii[pairs[:, 1]]
+    walls, gaps = [], []
+    for axis in np.flatnonzero(~packing.periodic):
+        x = packing.centres[:, axis]
+        for gap in (x - packing.lo[axis] - packing.radii, packing.hi[axis] - x - packing.radii):
+            near = np.flatnonzero(gap <= tolerance * packing.radii)
+            walls += [(int(i), int(axis)) for i in near]
+            gaps.append(gap[near])
+    walls = np.array(walls, dtype=np.int64).reshape(-1, 2)
+    wall_gap = np.concatenate(gaps) if gaps else np.zeros(0)
+    keep = distance <= contact * (1.0 + tolerance)
+    return _Near(pairs[keep], distance[keep], contact[keep], walls, wall_gap, packing.radii[walls[:, 0]])
+
+
 def contact_pairs(packing, tolerance=1e-6):
     """Pairs (i < j) in contact: d_ij ≤ (r_i + r_j)·(1 + tolerance) (minimum image on periodic axes).
 
     ``tolerance`` is *relative* to the contact distance r_i + r_j; overlapping
     pairs (d < r_i + r_j) count as contacts.
     """
-    if not (isinstance(tolerance, (int, float)) and math.isfinite(tolerance) and tolerance >= 0):
-        raise InputError(f"contact tolerance must be a finite number ≥ 0, got {tolerance!r}")
-    if packing.n < 2:
-        return np.zeros((0, 2), np.int64)
-    lengths = packing.box_size
-    periodic = packing.periodic
-    r_max = float(packing.radii.max())
-    local = packing.centres - packing.lo
-    reach = 2.0 * r_max * (1.0 + tolerance) * (1.0 + 1e-9)
-    extent = np.ptp(local, axis=0)
-    boxsize = np.where(periodic, lengths, 2.0 * extent + 2.0 * reach + 1.0)
-    shifted = np.where(periodic, np.mod(local, lengths), local - local.min(axis=0))
-    shifted[shifted >= boxsize] = 0.0
-    tree = cKDTree(shifted, boxsize=boxsize)
-    pairs = tree.query_pairs(reach, output_type="ndarray")
-    if not len(pairs):
-        return pairs.reshape(0, 2)
-    delta = packing.centres[pairs[:, 1]] - packing.centres[pairs[:, 0]]
-    delta = np.where(periodic, delta - lengths * np.rint(delta / lengths), delta)
-    distance = np.sqrt(np.einsum("ij,ij->i", delta, delta))
-    contact = (packing.radii[pairs[:, 0]] + packing.radii[pairs[:, 1]]) * (1.0 + tolerance)
-    return pairs[distance <= contact]
+    _check_tolerance(tolerance)
+    return _near(packing, tolerance).pairs
 
 
 @dataclass(frozen=True, eq=False)
@@ -153,21 +192,19 @@ class ContactNetwork:
                 f"{self.required_contacts}" + ("" if self.isostatic else " (hypostatic)"))
 
 
-def contact_network(packing: Packing, tolerance=TOLERANCE) -> ContactNetwork:
-    """Contact network at the relative gap ``tolerance``, rattlers removed iteratively (module docstring)."""
+def _checked(packing, tolerance) -> float:
     if not isinstance(packing, Packing):
         raise InputError(f"contact_network needs a Packing, got {type(packing).__name__}")
     tolerance = float(tolerance)
     if not (np.isfinite(tolerance) and 0.0 <= tolerance < 1.0):
         raise InputError(f"contact tolerance must be in [0, 1), got {tolerance!r}")
+    return tolerance
+
+
+def _network(packing: Packing, near: _Near, tolerance: float) -> ContactNetwork:
+    """The network of the contacts in ``near`` at ``tolerance``, rattlers removed iteratively."""
     n = packing.n
-    pairs = np.asarray(contact_pairs(packing, tolerance), dtype=np.int64).reshape(-1, 2)
-    walls = []
-    for axis in np.flatnonzero(~packing.periodic):
-        x = packing.centres[:, axis]
-        for gap in (x - packing.lo[axis] - packing.radii, packing.hi[axis] - x - packing.radii):
-            walls += [(int(i), int(axis)) for i in np.flatnonzero(gap <= tolerance * packing.radii)]
-    walls = np.array(walls, dtype=np.int64).reshape(-1, 2)
+    pairs, walls = near.within(tolerance)
     wall_count = np.bincount(walls[:, 0], minlength=n) if len(walls) else np.zeros(n, np.int64)
     contacts = np.bincount(pairs.ravel(), minlength=n) + wall_count
     rattler = np.zeros(n, bool)
@@ -183,4 +220,79 @@ def contact_network(packing: Packing, tolerance=TOLERANCE) -> ContactNetwork:
     return ContactNetwork(pairs, walls, rattler, contacts, backbone, tolerance, int(packing.periodic.sum()))
 
 
-__all__ = ["MIN_CONTACTS", "TOLERANCE", "ContactNetwork", "contact_network", "contact_pairs"]
+def contact_network(packing: Packing, tolerance=TOLERANCE) -> ContactNetwork:
+    """Contact network at the relative gap ``tolerance``, rattlers removed iteratively (module docstring)."""
+    tolerance = _checked(packing, tolerance)
+    return _network(packing, _near(packing, tolerance), tolerance)
+
+
+@dataclass(frozen=True, eq=False)
+class IsostaticScan:
+    """Outcome of :func:`isostatic_tolerance`.
+
+    Attributes
+    ----------
+    tolerance : float or None
+        The smallest scanned tolerance at which the backbone is isostatic
+        (None: at none of them).
+    network : ContactNetwork
+        The network at ``tolerance`` (at the largest scanned one when None).
+    tolerances, z : ndarray
+        The scanned tolerances and the mean contact number Z(tol) of all
+        spheres at each (pairs and faces), the cumulative curve of Donev et al.
+    """
+
+    tolerance: float | None
+    network: ContactNetwork
+    tolerances: np.ndarray
+    z: np.ndarray
+
+
+#: Tolerances :func:`isostatic_tolerance` scans: 10 per decade from 10⁻⁷ to 10⁻².
+SCAN_TOLERANCES = 10.0 ** (np.arange(-70, -19) / 10.0)
+
+
+def isostatic_tolerance(packing: Packing, tolerances=SCAN_TOLERANCES) -> IsostaticScan:
+    r"""The smallest relative gap tolerance at which the rattler-free network of ``packing`` is isostatic.
+
+    A packing that is jammed up to a numerical gap h* (an exact overlap
+    removal, a finite compression rate, a file rounded to a few digits)
+    has its contacts spread over relative gaps 0 … h*, with the near
+    contacts beyond (g(r) − 1 ∝ (r/D − 1)^−0.4 just above contact, Donev,
+    Torquato & Stillinger 2005, PRE 71, 011105, doi:10.1103/PhysRevE.71.011105).
+    The cumulative contact number Z(tol) = (2·N_pairs(tol) + N_faces(tol)) / N
+    then rises to the isostatic value about 2d = 6 at tol ≈ h* and on
+    slowly: the tolerance at which the network first meets the counting
+    bound N_c ≥ 3·N_nr − t + 1 (module docstring) is the packing's own
+    contact scale. Scanned in increasing order over ``tolerances``
+    (dimensionless, relative to r_i + r_j; default :data:`SCAN_TOLERANCES`,
+    10⁻⁷ … 10⁻²); a fluid or a random sequential addition meets it at none
+    (their Z(10⁻²) is about 1), a jam packing at 10⁻³·⁵ … 10⁻³, a crystal
+    at contact at the first.
+
+    Parameters
+    ----------
+    packing : Packing
+    tolerances : array_like
+        Increasing relative tolerances in [0, 1).
+
+    Returns
+    -------
+    IsostaticScan
+    """
+    tolerances = np.asarray(tolerances, dtype=float)
+    if not (tolerances.ndim == 1 and tolerances.size and np.all(np.diff(tolerances) > 0)):
+        raise InputError("isostatic_tolerance needs increasing tolerances")
+    largest = _checked(packing, tolerances[-1])
+    _checked(packing, tolerances[0])
+    near = _near(packing, largest)
+    z = np.array([(2 * len(pairs) + len(walls)) / packing.n for pairs, walls in map(near.within, tolerances)])
+    for tolerance in tolerances:
+        network = _network(packing, near, float(tolerance))
+        if network.isostatic:
+            return IsostaticScan(float(tolerance), network, tolerances, z)
+    return IsostaticScan(None, network, tolerances, z)
+
+
+__all__ = ["MIN_CONTACTS", "SCAN_TOLERANCES", "TOLERANCE", "ContactNetwork", "IsostaticScan", "contact_network",
+           "contact_pairs", "isostatic_tolerance"]

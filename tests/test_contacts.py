@@ -5,10 +5,11 @@ import itertools
 import numpy as np
 import pytest
 
-from morphopack.packing.contacts import contact_network
+from morphopack.packing.contacts import SCAN_TOLERANCES, contact_network, isostatic_tolerance
 from morphopack.packing.errors import InputError
 from morphopack.packing.lattice import fcc_packing
 from morphopack.packing.model import Packing
+from morphopack.packing.rsa import random_sequential_addition
 
 
 def _brute_contacts(packing, tolerance):
@@ -62,3 +63,41 @@ def test_bad_inputs():
         contact_network(fcc_packing(0.5, 2), tolerance=-1)
     with pytest.raises(InputError):
         contact_network("not a packing")
+
+
+def _walled_jam():
+    from morphopack.packing.jamming import jam
+
+    return jam(np.ones(200), periodic=(False, True, False), seed=5)
+
+
+def test_isostatic_scan_finds_the_smallest_isostatic_tolerance_of_a_jam_packing():
+    result = _walled_jam()
+    scan = isostatic_tolerance(result.packing)
+    assert result.jammed and scan.tolerance is not None
+    # the generator's own contact scale (1.5 x its largest overlap) is at or above the packing's,
+    # to within one step of the scan (10 per decade)
+    assert scan.tolerance <= result.contact_tolerance * 10**0.1
+    k = int(np.flatnonzero(SCAN_TOLERANCES == scan.tolerance)[0])
+    assert contact_network(result.packing, scan.tolerance).isostatic
+    assert k == 0 or not contact_network(result.packing, SCAN_TOLERANCES[k - 1]).isostatic
+    # the network it returns is the one a fresh search at that tolerance gives
+    fresh = contact_network(result.packing, scan.tolerance)
+    assert np.array_equal(scan.network.pairs, fresh.pairs) and np.array_equal(scan.network.walls, fresh.walls)
+    assert np.array_equal(scan.network.rattler, fresh.rattler)
+
+
+def test_the_contact_curve_counts_pairs_and_faces_as_brute_force_does():
+    packing = _walled_jam().packing
+    for tolerance, z in zip(SCAN_TOLERANCES[::7], isostatic_tolerance(packing).z[::7]):
+        faces = sum(int(np.sum(gap <= tolerance * packing.radii)) for axis in (0, 2)
+                    for gap in (packing.centres[:, axis] - packing.lo[axis] - packing.radii,
+                                packing.hi[axis] - packing.centres[:, axis] - packing.radii))
+        assert z == pytest.approx((2 * len(_brute_contacts(packing, tolerance)) + faces) / packing.n, abs=1e-12)
+
+
+def test_isostatic_scan_of_a_crystal_and_of_a_loose_packing():
+    assert isostatic_tolerance(fcc_packing(0.7404804896930609, 2)).tolerance == SCAN_TOLERANCES[0]
+    loose = random_sequential_addition(0.30, 300, seed=2).packing
+    scan = isostatic_tolerance(loose)
+    assert scan.tolerance is None and scan.network.tolerance == SCAN_TOLERANCES[-1] and scan.z[-1] < 2

@@ -57,3 +57,34 @@ def test_order_metrics_of_a_random_packing():
 def test_bad_inputs():
     with pytest.raises(InputError):
         order_metrics(Packing(np.zeros((1, 3)), [1.0], [-5] * 3, [5] * 3, [True] * 3))
+
+
+@pytest.mark.parametrize("radii, periodic", [(np.ones(300), (True, True, True)),
+                                             (np.linspace(0.8, 1.2, 300), (False, False, False))])
+def test_the_automatic_tolerance_certifies_what_the_generator_jammed(radii, periodic):
+    """A jam packing's contacts lie up to ~1e-3 apart: the scan finds them, a fixed 1e-4 does not."""
+    from morphopack.packing.jamming import jam
+
+    result = jam(radii, periodic=periodic, seed=3)
+    cert = certify(result.packing, order=False)
+    record = cert.as_dict()
+    assert result.jammed and cert.jammed and record["tolerance_rule"].startswith("auto")
+    assert record["tolerance"] == cert.scan.tolerance and 1e-5 < record["tolerance"] < 1e-2
+    # isostatic: Z_nr about 2d = 6 in a periodic box, less with faces (a face contact holds one sphere)
+    assert 4.5 < record["z_backbone"] < 6.25 and record["rattler_fraction"] < 0.15
+    assert len(record["contact_curve"]["z_all"]) == len(record["contact_curve"]["tolerance"])
+    assert not certify(result.packing, tolerance=1e-4, order=False).jammed
+
+
+def test_a_compression_stopped_short_of_jamming_is_not_jammed():
+    from morphopack.packing.jamming import jam
+
+    result = jam(np.ones(300), seed=3, target_density=0.60)
+    cert = certify(result.packing, order=False)
+    assert not result.jammed and not cert.jammed
+    assert "not isostatic at any relative gap tolerance up to 1e-02" in cert.decided_by
+
+
+def test_a_tolerance_word_other_than_auto_is_refused():
+    with pytest.raises(InputError, match="number or 'auto'"):
+        certify(fcc_packing(MAX_DENSITY, 2), tolerance="loose", order=False)

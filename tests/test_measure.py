@@ -137,3 +137,15 @@ def test_order_certifies_jamming(tmp_path):
     assert certificates["fcc"]["jammed"] and certificates["fcc"]["rattler_fraction"] == 0
     assert certificates["fcc"]["z_backbone"] == pytest.approx(12.0) and certificates["fcc"]["crystalline_fraction"] == 1
     assert not certificates["rsa"]["jammed"]
+
+
+def test_order_certifies_a_jam_packing_at_its_own_contact_scale(tmp_path):
+    """The default tolerance scan certifies a jam packing as its run did; a plot of Z(tol) comes with it."""
+    assert main(["generate", "--method", "jam", "--n", "300", "--seed", "4", "--no-progress",
+                 "-o", str(tmp_path / "jam")]) == 0
+    run = json.loads((tmp_path / "jam" / "run.json").read_text())
+    assert main(["measure", str(tmp_path / "jam" / "packing.txt"), "--order", "-o", str(tmp_path / "m")]) == 0
+    certificate = json.loads((tmp_path / "m" / "metrics.json").read_text())["certificate"]
+    assert run["certificate"]["jammed"] and certificate["jammed"]
+    assert certificate["tolerance"] < run["jamming"]["contact_tolerance"] * 10**0.1
+    assert (tmp_path / "m" / "contacts.png").stat().st_size > 10_000

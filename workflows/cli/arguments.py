@@ -36,6 +36,19 @@ def non_negative(text):
     return value
 
 
+def tolerance_or_auto(text):
+    """argparse type: ``auto`` or a relative tolerance, a finite number in [0, 1)."""
+    if text == "auto":
+        return text
+    try:
+        value = _number(text)
+    except argparse.ArgumentTypeError:
+        value = math.nan
+    if not 0 <= value < 1:
+        raise argparse.ArgumentTypeError(f"expected auto or a number in [0, 1), got {text!r}")
+    return value
+
+
 def _number(text):
     try:
         value = float(text)

@@ -6,7 +6,7 @@ from pathlib import Path
 
 from morphopack.packing.errors import InputError
 from morphopack.workflows.cli.arguments import (add_image_arguments, add_segmentation_arguments, non_negative, positive,
-                                                settings_from_args)
+                                                settings_from_args, tolerance_or_auto)
 from morphopack.workflows.cli.command_scene import command_parser, option_keys
 from morphopack.workflows.pipelines.measure import MeasureSettings, measure
 from morphopack.workflows.pipelines.options import from_mapping
@@ -49,9 +49,11 @@ def add_arguments(parser) -> None:
     group.add_argument("--rdf-rmax", type=positive, default=DEFAULTS.rdf_rmax,
                        help="g(r) range, length units (default 5 R, at most L/2)")
     group.add_argument("--rdf-bins", type=int, default=DEFAULTS.rdf_bins, help="g(r) bins")
-    group.add_argument("--certificate-tolerance", type=non_negative, default=DEFAULTS.certificate_tolerance,
+    group.add_argument("--certificate-tolerance", type=tolerance_or_auto, default=DEFAULTS.certificate_tolerance,
                        help="jamming certificate: contact if the gap is below this fraction of r_i + r_j "
-                       "(rattlers, Z among non-rattlers, isostatic counting)")
+                       "(rattlers, Z among non-rattlers, isostatic counting); auto (default): the smallest of "
+                       "1e-7 ... 1e-2 (10 per decade) at which the network is isostatic, its Z(tol) curve in "
+                       "contacts.png; none of them: not jammed")
 
     group = parser.add_argument_group("local-number histograms")
     group.add_argument("--histograms", default=DEFAULTS.histograms, metavar="AxBxC@S,...",
@@ -76,6 +78,10 @@ def run(args) -> int:
         parts.append("Cc " + " ".join(f"{k}={v:.4g}" for k, v in metrics["Cc"].items()))
     if "Q6" in metrics:
         parts.append(f"Q6 = {metrics['Q6']:.4f}, coordination {metrics['coordination']:.3f}")
+        certificate = metrics["certificate"]
+        if "jammed" in certificate:
+            verdict = "jammed" if certificate["jammed"] else "not jammed"
+            parts.append(f"{verdict} at contact tolerance {certificate['tolerance']:.2g}")
     print(f"{args.output}: " + ", ".join(parts))
     return 0
 

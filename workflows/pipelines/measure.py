@@ -28,12 +28,13 @@ from pathlib import Path
 import numpy as np
 
 from morphopack.analysis.atomic import atomic_path, atomic_write
-from morphopack.analysis.jamming_certificate import TOLERANCE as CERTIFICATE_TOLERANCE, certify
+from morphopack.analysis.jamming_certificate import AUTO as CERTIFICATE_TOLERANCE, certify
 from morphopack.packing.errors import InputError
 
 from morphopack.workflows.pipelines.measure_histograms import MEASUREMENT as HISTOGRAMS
 from morphopack.workflows.pipelines.metrics import write_metrics
 from morphopack.workflows.pipelines.options import StructureInput
+from morphopack.workflows.plotting.contacts import plot_contact_curve
 from morphopack.workflows.runtime.overlaps import warn_if_overlapping
 
 
@@ -58,7 +59,8 @@ class MeasureSettings:
         Order metrics: whether, Steinhardt neighbours, relative contact
         tolerance, g(r) range (length units; default 5 R) and bins, and the
         relative gap tolerance of the contact network of the jamming
-        certificate (:func:`morphopack.analysis.jamming_certificate.certify`).
+        certificate (:func:`morphopack.analysis.jamming_certificate.certify`;
+        ``"auto"``: the smallest at which the network is isostatic).
     histograms, histogram_orientations
         Local-number histograms: window shapes and steps ``AxBxC@S,...``
         (length units), orientations among x, y, z.
@@ -78,7 +80,7 @@ class MeasureSettings:
     contact_tolerance: float = 1e-6
     rdf_rmax: float | None = None
     rdf_bins: int = 250
-    certificate_tolerance: float = CERTIFICATE_TOLERANCE
+    certificate_tolerance: float | str = CERTIFICATE_TOLERANCE
     histograms: str | None = None
     histogram_orientations: str = "x,y,z"
 
@@ -193,9 +195,18 @@ class Order:
             "neighbours": settings.neighbours,
             "coordination": coordination_number(packing, settings.contact_tolerance),
             "contact_tolerance": {"value": settings.contact_tolerance, "kind": "relative to r_i + r_j"},
-            "certificate": (certify(packing, tolerance=settings.certificate_tolerance).as_dict() if packing.n > 12
-                            else {"note": "12 spheres or fewer: no certificate"}),
+            "certificate": self.certificate(packing, settings, out_dir),
         }
+
+    @staticmethod
+    def certificate(packing, settings, out_dir) -> dict:
+        """The certificate's summary; with an automatic tolerance also ``contacts.png``, its Z(tol) curve."""
+        if packing.n <= 12:
+            return {"note": "12 spheres or fewer: no certificate"}
+        summary = certify(packing, tolerance=settings.certificate_tolerance).as_dict()
+        if "contact_curve" in summary:
+            plot_contact_curve(summary, out_dir / "contacts.png")
+        return summary
 
 
 #: The measurements, in the order they run.
