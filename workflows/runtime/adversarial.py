@@ -31,7 +31,10 @@ Commands that start a DEM engine or a study (``compact``, ``study``) run
 through :func:`~morphopack.workflows.cli.check_command`: the real parsing,
 output checks and settings validation those commands make before they
 launch anything (the same functions, nothing replaced), status 0 where the
-engine would start; everything else runs whole through ``main``.
+engine would start; everything else runs whole through ``main``. With
+``launch=True`` they too run whole: LIGGGHTS or YADE and the studies'
+Monte Carlo for real (a campaign of its own, ``benchmarks/adversarial.py
+--launch``: a case then takes seconds to minutes).
 """
 
 from __future__ import annotations
@@ -206,8 +209,11 @@ def _snapshot(folder: Path) -> dict:
 LAUNCHING = {"compact", "study"}
 
 
-def run_case(argv, folder, limit=None) -> Outcome:
-    """Run ``main(argv)`` with ``folder`` as the working folder and classify the result (module docstring)."""
+def run_case(argv, folder, limit=None, launch=False) -> Outcome:
+    """Run ``main(argv)`` with ``folder`` as the working folder and classify the result (module docstring).
+
+    ``launch``: also run the engines and studies of :data:`LAUNCHING` (else checked up to their launch).
+    """
     folder = Path(folder)
     before = _snapshot(folder)
     err, out = io.StringIO(), io.StringIO()
@@ -219,7 +225,7 @@ def run_case(argv, folder, limit=None) -> Outcome:
             signal.alarm(int(limit))
         with contextlib.redirect_stderr(err), contextlib.redirect_stdout(out):
             try:
-                status = check_command(argv) if argv[0] in LAUNCHING else main(argv)
+                status = check_command(argv) if argv[0] in LAUNCHING and not launch else main(argv)
             except SystemExit as exit_:  # argparse
                 status = exit_.code
     except Hang:
