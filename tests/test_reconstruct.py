@@ -8,11 +8,12 @@ import pytest
 
 from morphopack.analysis.formats import read_packing, write_packing
 from morphopack.analysis.histograms import local_number_histograms
+from morphopack.analysis.jamming_certificate import certify
 from morphopack.analysis.overlap import check_overlaps
 from morphopack.packing.lattice import fcc_packing
 from morphopack.workflows.cli import main
 from morphopack.workflows.pipelines.reconstruct import ReconstructSettings, reconstruct
-from morphopack.workflows.pipelines.reconstruction_report import orientation_contrast
+from morphopack.workflows.pipelines.reconstruction_report import CERTIFICATE_KEYS, orientation_contrast
 from morphopack.workflows.pipelines.reference import load_reference, packing_reference
 
 WINDOWS = "4x4x8@2"
@@ -57,6 +58,12 @@ def test_gap_generation_run_writes_everything(tmp_path, reference_file, layered)
     assert set(metrics["two_point"]["rms"]["simulation"]) == {"x", "y", "z", "mean"}
     assert metrics["Q6"]["simulation"] is not None
     assert "| 4x4x8@2 | z |" in (tmp_path / "report.md").read_text()
+    # the report's certificate is the one certify gives the final packing (a loose fluid: not jammed)
+    expected = certify(final).as_dict()
+    assert metrics["certificate"]["simulation"] == {k: expected[k] for k in CERTIFICATE_KEYS if k != "z_backbone"} | {
+        "z_backbone": None}  # no backbone: NaN, written as null
+    assert not metrics["certificate"]["simulation"]["jammed"]
+    assert "| jammed (at its contact tolerance) | no | no | no |" in (tmp_path / "report.md").read_text()
 
 
 def test_annealing_recovers_the_anisotropy(tmp_path, layered):

@@ -18,6 +18,8 @@ Compares the reference, the homogeneous start and the simulated structure:
   structure, and the simulation's as a fraction of the reference's
   (recovered);
 * the volume fraction and the global Steinhardt Q6 (12 neighbours, freud);
+  in a box, the jamming certificate of each structure at its own contact
+  scale (jammed, Z among non-rattlers, rattlers, crystalline fraction);
 * the anisotropy of B itself: A_B = max over axis pairs (a, b) of
   √(mean_h (B_a − B_b)²), the same for the reference and the simulation when
   they are alike;
@@ -58,6 +60,7 @@ from morphopack.analysis.grain_shapes import volume_granulometry  # noqa: E402
 from morphopack.analysis.atomic import atomic_path, atomic_write  # noqa: E402
 from morphopack.analysis.histogram_distances import anisotropy, frequency_distance, spec_distance  # noqa: E402
 from morphopack.analysis.histograms import local_number_histograms  # noqa: E402
+from morphopack.analysis.jamming_certificate import certify  # noqa: E402
 
 from morphopack.workflows.pipelines.two_point_control import report_lags  # noqa: E402
 from morphopack.workflows.plotting.sections import slice_discs  # noqa: E402
@@ -193,20 +196,33 @@ def granulometry_metrics(reference, structures) -> tuple:
     return curves, out
 
 
+#: The parts of a jamming certificate the report shows.
+CERTIFICATE_KEYS = ("jammed", "tolerance", "z_backbone", "rattler_fraction", "crystalline_fraction")
+
+
 def order_metrics(reference, structures):
-    """Global Q6 (12 neighbours) and volume fractions (relative to the container)."""
+    """Global Q6 (12 neighbours), the jamming certificate and volume fractions (relative to the container).
+
+    The certificate (:func:`morphopack.analysis.jamming_certificate.certify`
+    at its automatic tolerance: each structure at its own contact scale) is
+    given in a box only: its contact network counts flat faces, not a
+    cylinder's wall.
+    """
     from morphopack.analysis.order import steinhardt_q6
 
-    out = {"Q6": {}, "density": {"reference": reference.density}}
+    out = {"Q6": {}, "certificate": {}, "density": {"reference": reference.density}}
     packings = dict(structures)
     if reference.packing is not None:
         packings = {"reference": reference.packing, **packings}
     for name, p in packings.items():
         try:
             out["Q6"][name] = steinhardt_q6(p)
+            certificate = certify(p).as_dict() if reference.container.is_box and p.n > 12 else None
+            out["certificate"][name] = None if certificate is None else {k: certificate[k] for k in CERTIFICATE_KEYS}
         except Exception as error:  # freud may refuse tiny systems; report, do not fail the run
-            out["Q6"][name] = None
-            out.setdefault("notes", []).append(f"Q6 of {name}: {error}")
+            out["Q6"].setdefault(name, None)
+            out["certificate"][name] = None
+            out.setdefault("notes", []).append(f"order of {name}: {error}")
     volume = reference.container.volume(reference.lo, reference.hi)
     for name, p in structures.items():
         out["density"][name] = float(np.sum(4.0 / 3.0 * math.pi * p.radii**3) / volume)
@@ -356,6 +372,23 @@ def _f(value, digits=4):
     return "–" if value is None else f"{value:.{digits}g}"
 
 
+def _certificate_rows(certificates) -> list:
+    """Table rows of the jamming certificates (none in a cylinder: :func:`order_metrics`)."""
+    if not any(certificates.values()):
+        return []
+
+    def cell(name, show):
+        c = certificates.get(name)
+        return "–" if c is None else show(c)
+
+    rows = [("jammed (at its contact tolerance)",
+             lambda c: f"yes ({c['tolerance']:.2g})" if c["jammed"] else "no"),
+            ("Z among non-rattlers / rattlers",
+             lambda c: "–" if c["z_backbone"] is None else f"{c['z_backbone']:.3g} / {100 * c['rattler_fraction']:.2g} %"),
+            ("crystalline fraction", lambda c: _f(c["crystalline_fraction"], 3))]
+    return [f"| {label} | " + " | ".join(cell(name, show) for name in NAMES) + " |" for label, show in rows]
+
+
 def diagnosis(metrics, record) -> list:
     """Plain-language notes on where the method stopped (jammed start, kept crystal order, little progress)."""
     notes = []
@@ -398,6 +431,7 @@ def markdown(metrics, record, reference) -> str:
               f"{_f(metrics['density']['simulation'])} |",
               f"| Q6 (12 neighbours) | {_f(metrics['Q6'].get('reference'))} | {_f(metrics['Q6'].get('start'))} | "
               f"{_f(metrics['Q6'].get('simulation'))} |",
+              *_certificate_rows(metrics["certificate"]),
               f"| histogram distance | 0 | {_f(metrics['distance']['start'])} | {_f(metrics['distance']['final'])} |",
               ""]
     if "deletion" in record:
