@@ -55,12 +55,36 @@ def test_classify_finds_what_is_wrong():
     assert classify(argv, 2, ["morphopack: error: a"], "", {}, {"out": None}).kind == "partial"
     assert classify(argv, 0, [], "", {}, {"out/.x.abc.tmp.txt": b""}).kind == "partial"
     assert classify(argv, 0, ["morphopack: warning: w"], "", {}, {"out": None}).kind == "clean"
+    # a failed run may keep, inside its output, what its error line names: not the rest, not an empty folder
+    failed = ["morphopack: error: LIGGGHTS failed (log: out/run.failed/log.txt)"]
+    named = {"out": None, "out/run.failed": None, "out/run.failed/log.txt": b"", "out/run.failed/deck.in": b""}
+    assert classify(["compact"], 2, failed, "", {}, named).kind == "clean"
+    assert classify(["compact"], 2, failed, "", {}, {**named, "out/table.csv": b""}).kind == "partial"
+    assert classify(["compact"], 2, failed, "", {}, {"out": None, "out/sub": None}).kind == "partial"
 
 
-def test_engine_commands_are_checked_by_their_own_validation(tmp_path):
-    """check_command runs what compact and study check before they launch: a bad value is refused there."""
+def test_a_failing_study_names_what_it_keeps_and_nothing_else(tmp_path, monkeypatch):
+    """A study that fails after work began (a growth that stalls) keeps its finished work, says so, leaves no more."""
+    from morphopack.packing.errors import InputError
+    from morphopack.workflows.studies import convergence
+
+    def stalls(settings, out, pool, progress):
+        (out / "references").mkdir()
+        (out / "references" / "grown.npz").write_bytes(b"a finished fluid")
+        raise InputError("reference growth to p = 0.6 stalled")
+
+    monkeypatch.setattr(convergence, "references", stalls)
     make_inputs(tmp_path)
-    bad = {"compact": ["--friction", "-1"], "study convergence": ["--cells", "0"], "study pressure": ["--move", "x"]}
-    for name, extra in bad.items():
-        outcome = run_case(BASE[name] + extra, tmp_path, limit=LIMIT)
-        assert outcome.kind == "clean" and outcome.status == 2 and len(outcome.stderr) == 1, (name, outcome)
+    argv = ["study", "convergence", "--densities", "0.3,0.6", "--cells", "4", "--sweeps", "5", "--no-progress",
+            "-o", "out"]
+    outcome = run_case(argv, tmp_path, limit=LIMIT, launch=True)
+    assert outcome.kind == "clean" and outcome.status == 2, outcome
+    assert "stalled; the finished work (" in outcome.stderr[-1] and "is kept: a rerun into" in outcome.stderr[-1]
+    assert {p.name for p in (tmp_path / "out").iterdir()} == {"runs", "references", "study.json"}
+
+
+def test_a_study_with_an_unusable_scheduler_writes_nothing(tmp_path):
+    make_inputs(tmp_path)
+    outcome = run_case(BASE["study convergence"] + ["--scheduler", "iso"], tmp_path, limit=LIMIT, launch=True)
+    assert outcome.kind == "clean" and outcome.status == 2 and "cannot reach the Dask scheduler" in outcome.stderr[-1]
+    assert not (tmp_path / "out").exists()

@@ -19,7 +19,8 @@ short of 10⁹, a valid run of hours).
 * ``clean``: exit status 0 or 2 (``verify`` 1 for an overlap), at most one
   error line on stderr (warnings aside), no traceback, no temporary, lock or
   snapshot left anywhere and, after a failure, every file as it was and no
-  new one (checkpoints aside);
+  new one (checkpoints aside, and what the error line says it kept inside
+  the output: a failed engine run's folder, a study's finished work);
 * ``internal``: exit status 1 or an ``internal error`` line;
 * ``messy``: more than one error line, a traceback, or another status;
 * ``partial``: leftovers (temporaries, locks, snapshots; after a failure a
@@ -238,6 +239,16 @@ def run_case(argv, folder, limit=None, launch=False) -> Outcome:
     return classify(argv, status, err.getvalue().strip().splitlines(), out.getvalue(), before, _snapshot(folder))
 
 
+def _named(name, text) -> bool:
+    """A new path the error names: it, or a folder above it inside the output (below the case folder's top level).
+
+    What a failed command keeps on purpose and says where: a failed engine
+    run's folder (``out/liggghts.failed``), a study's finished work.
+    """
+    parts = Path(name).parts
+    return any("/".join(parts[:k]) in text for k in range(2, len(parts) + 1))
+
+
 def classify(argv, status, lines, stdout, before, after) -> Outcome:
     """The outcome of a finished case from its status, stderr, stdout and the folder before and after."""
     text = "\n".join(lines)
@@ -250,7 +261,10 @@ def classify(argv, status, lines, stdout, before, after) -> Outcome:
         return Outcome("messy", status, lines, f"status {status}, {len(errors)} error lines")
     leftovers = [name for name in after if _LEFTOVER.match(Path(name).name)]
     changed = [name for name, data in before.items() if after.get(name, b"gone") != data]
-    new = [name for name in after if name not in before and not is_checkpoint_name(Path(name).name)]
+    fresh = [name for name in after if name not in before]
+    kept = {name for name in fresh if is_checkpoint_name(Path(name).name) or _named(name, text)}
+    new = [name for name in fresh if name not in kept
+           and not (after[name] is None and any(k.startswith(name + "/") for k in kept))]
     if leftovers or (status == 2 and (changed or new)):
         return Outcome("partial", status, lines, f"left {leftovers} changed {changed} new {new}")
     return Outcome("clean", status, lines)

@@ -102,8 +102,9 @@ class ConvergenceStudySettings:
         # "another sphere"), so C_c on [2R, 10R] needs L − 2R ≥ 10R
         side = fcc_packing(max(self.densities), self.cells, self.radius).box_size[0]
         if side < 12 * self.radius:
+            needed = math.ceil(12 * self.radius * self.cells / side)  # the side grows as the cells
             raise InputError(f"--cells {self.cells} gives a box side {side:.3g} < 12R at p = {max(self.densities)}: "
-                             f"C_c on [2R, 10R] would see the spheres' own periodic images; use --cells >= 4")
+                             f"C_c on [2R, 10R] would see the spheres' own periodic images; use --cells >= {needed}")
 
     @property
     def n(self) -> int:
@@ -291,22 +292,31 @@ def run_convergence_study(settings: ConvergenceStudySettings, out_dir, progress=
     """
     settings.validate()
     out = Path(out_dir).absolute()  # the workers' working folder may differ
-    (out / "runs").mkdir(parents=True, exist_ok=True)
-    _write_json(out / SETTINGS_FILE, asdict(settings))  # for --resume DIR
-    with cluster.executor(scheduler, settings.jobs, initializer=_init_worker) as pool:
-        refs = references(settings, out, pool, progress)
-        tasks = []
-        for p in sorted(settings.densities, reverse=True):
-            for move in settings.moves:
-                for seed in range(settings.first_seed, settings.first_seed + settings.seeds):
-                    path = out / "runs" / f"{_tag(p, move, seed)}_k{settings.cells}.json"
-                    cached = read_json(path)
-                    if cached and cached.get("key") == settings.run_key():
-                        continue
-                    tasks.append(((p, move, seed), _run_task,
-                                  (p, seed, move, asdict(settings), refs[(p, move)][0].as_dict(), path)))
-        _pool_map(pool, tasks, "FCC -> MC runs", progress)
+    with cluster.executor(scheduler, settings.jobs, initializer=_init_worker) as pool:  # a bad address writes nothing
+        (out / "runs").mkdir(parents=True, exist_ok=True)
+        _write_json(out / SETTINGS_FILE, asdict(settings))  # for --resume DIR
+        try:
+            refs = references(settings, out, pool, progress)
+            _pool_map(pool, _run_tasks(settings, out, refs), "FCC -> MC runs", progress)
+        except InputError as error:  # e.g. a growth that stalls: the work finished so far stays for a rerun
+            kept = ", ".join(str(out / name) for name in REUSABLE)
+            raise InputError(f"{error}; the finished work ({kept}) is kept: a rerun into {out} reuses it") from None
     return write_outputs(settings, out, refs)
+
+
+def _run_tasks(settings, out, refs) -> list:
+    """The FCC → MC runs not yet finished with these settings (a record in ``out/runs`` with the same key)."""
+    tasks = []
+    for p in sorted(settings.densities, reverse=True):
+        for move in settings.moves:
+            for seed in range(settings.first_seed, settings.first_seed + settings.seeds):
+                path = out / "runs" / f"{_tag(p, move, seed)}_k{settings.cells}.json"
+                cached = read_json(path)
+                if cached and cached.get("key") == settings.run_key():
+                    continue
+                tasks.append(((p, move, seed), _run_task,
+                              (p, seed, move, asdict(settings), refs[(p, move)][0].as_dict(), path)))
+    return tasks
 
 
 def _load_runs(settings, out):
