@@ -57,3 +57,12 @@ def test_bad_radii_or_rate_is_one_line_error(tmp_path, capsys, extra):
 def test_jam_options_belong_to_the_jam_method(tmp_path, capsys):
     assert main(["generate", "--density", "0.3", "--cells", "2", "--walls", "-o", str(tmp_path / "x")]) == 2
     assert "--method jam" in capsys.readouterr().err
+
+
+def test_monte_carlo_after_the_jam_is_certified_at_its_own_contact_scale(tmp_path):
+    """Sweeps after the jam (at a density below it) move spheres off their contacts: not jammed any more."""
+    out = tmp_path / "melted"
+    assert main(["generate", "--method", "jam", "--n", "200", "--density", "0.55", "--sweeps", "20", "--seed", "3",
+                 "--no-progress", "-o", str(out)]) == 0
+    certificate = json.loads((out / "run.json").read_text())["certificate"]
+    assert certificate["tolerance_rule"].startswith("auto") and not certificate["jammed"]

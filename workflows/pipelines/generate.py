@@ -24,7 +24,7 @@ from dataclasses import asdict, dataclass
 from importlib import metadata
 from pathlib import Path
 
-from morphopack.analysis.jamming_certificate import TOLERANCE as CONTACT_TOLERANCE, certify
+from morphopack.analysis.jamming_certificate import AUTO, certify
 from morphopack.packing.errors import InputError
 from morphopack.packing.jamming import DEFAULT_RATE, jam
 from morphopack.packing.lattice import cells_for_count, check_density, fcc_packing, fcc_with_deletion
@@ -394,7 +394,8 @@ def generate(settings: GenerateSettings, out_dir, progress=True, checkpoint_ever
         record["history"] = history
     record.update(start_record)
     if settings.method == "jam" and settings.start is None:
-        tolerance = record["jamming"]["contact_tolerance"] if mc_sweeps(settings) == 0 else CONTACT_TOLERANCE
+        # Monte Carlo after the jam moves the spheres off their contacts: the certificate then finds its own scale
+        tolerance = record["jamming"]["contact_tolerance"] if mc_sweeps(settings) == 0 else AUTO
         pressure = record["jamming"]["pressure"] if mc_sweeps(settings) == 0 else None
         record["certificate"] = certify(final, tolerance=tolerance, pressure=pressure).as_dict()
     if checkpointer.saves or resume is not None:
