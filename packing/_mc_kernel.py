@@ -83,6 +83,56 @@ def _prefetch_line(typingctx, array, index, line):
     return types.void(array, index, line), codegen
 
 
+# numpy's PCG64: state ← state·M + inc (mod 2¹²⁸), output XSL-RR (O'Neill 2014)
+_PCG_MULTIPLIER = (2549297995355413924 << 64) + 4865540595714422341
+
+
+@intrinsic
+def _pcg64_next(typingctx, state):
+    """Next output of numpy's PCG64 bit generator, advancing ``state`` (uint64 [s_lo, s_hi, inc_lo, inc_hi]).
+
+    s ← s·M + inc mod 2¹²⁸, then the 64-bit output rotr(s_hi ⊕ s_lo, s ≫ 122)
+    (XSL-RR; O'Neill, "PCG: a family of simple fast space-efficient
+    statistically good algorithms for random number generation", HMC-CS-2014-0905),
+    as numpy's ``pcg64_next64``: the same stream as ``np.random.PCG64``.
+    """
+    if not (isinstance(state, types.Array) and state.dtype == types.uint64):
+        return None
+
+    def codegen(context, builder, signature, args):
+        ary = context.make_array(signature.args[0])(context, builder, args[0])
+        i64, i128 = ir.IntType(64), ir.IntType(128)
+        words = [builder.gep(ary.data, [ir.Constant(i64, k)]) for k in range(4)]
+
+        def wide(lo, hi):
+            return builder.or_(builder.shl(builder.zext(builder.load(words[hi]), i128), ir.Constant(i128, 64)),
+                               builder.zext(builder.load(words[lo]), i128))
+
+        s = builder.add(builder.mul(wide(0, 1), ir.Constant(i128, _PCG_MULTIPLIER)), wide(2, 3))
+        lo = builder.trunc(s, i64)
+        hi = builder.trunc(builder.lshr(s, ir.Constant(i128, 64)), i64)
+        builder.store(lo, words[0])
+        builder.store(hi, words[1])
+        rot = builder.trunc(builder.lshr(s, ir.Constant(i128, 122)), i64)
+        x = builder.xor(hi, lo)
+        fshr = cgutils.get_or_insert_function(builder.module, ir.FunctionType(i64, [i64, i64, i64]), "llvm.fshr.i64")
+        return builder.call(fshr, [x, x, rot])
+
+    return types.uint64(state), codegen
+
+
+@njit(cache=True, inline="always")
+def _uniform(rng, pcg):
+    """``rng.random()``, drawn inline from ``pcg`` (:func:`_pcg64_next`) when that holds rng's PCG64 state.
+
+    u = (z ≫ 11)·2⁻⁵³ from the next 64-bit output z, as numpy's
+    ``next_double``: the same bits either way.
+    """
+    if pcg.shape[0] == 0:
+        return rng.random()
+    return np.float64(_pcg64_next(pcg) >> np.uint64(11)) * (1.0 / 9007199254740992.0)
+
+
 @njit(cache=True, inline="always")
 def _prefetch(array, index):
     """Prefetch the first cache line of row ``array[index]``."""
@@ -115,21 +165,24 @@ def _inside_walls(tx, ty, tz, ri, box):
 
     Walls: box[4] + ri ≤ t ≤ box[5] − ri; container (row 8, z-axis cylinder):
     ri ≤ R_c and (t_x − c_x)² + (t_y − c_y)² ≤ (R_c − ri)², always true for R_c = ∞.
+    Branch-free (``&``): one basic block, so that numba drops the reference
+    counting of ``box`` where it is inlined (an ``and`` chain left an atomic
+    incref/decref pair in every trial, 10–15 % of the kernel's time).
     """
     ex = tx - box[8, 0]
     ey = ty - box[8, 1]
     rc = box[8, 2] - ri
-    return (tx >= box[4, 0] + ri and tx <= box[5, 0] - ri
-            and ty >= box[4, 1] + ri and ty <= box[5, 1] - ri
-            and tz >= box[4, 2] + ri and tz <= box[5, 2] - ri
-            and rc >= 0.0 and ex * ex + ey * ey <= rc * rc)
+    return ((tx >= box[4, 0] + ri) & (tx <= box[5, 0] - ri)
+            & (ty >= box[4, 1] + ri) & (ty <= box[5, 1] - ri)
+            & (tz >= box[4, 2] + ri) & (tz <= box[5, 2] - ri)
+            & (rc >= 0.0) & (ex * ex + ey * ey <= rc * rc))
 
 
 @njit(cache=True, inline="always")
 def _list_overlap(i, tx, ty, tz, ri, S, nbr, L0, L1, L2, h0, h1, h2):
     """True iff sphere i moved to t overlaps a sphere j of its list: |t − c_j|² < (r_i + r_j)² (minimum image)."""
     for q in range(1, nbr[i, 0] + 1):
-        j = nbr[i, q]
+        j = np.uint32(nbr[i, q])  # list entries are ≥ 0: unsigned, no negative-index wrap per access
         ax = _mi(tx - S[j, 0], L0, h0)
         ay = _mi(ty - S[j, 1], L1, h1)
         az = _mi(tz - S[j, 2], L2, h2)
@@ -302,7 +355,13 @@ def _relist(i, tx, ty, tz, m, buf, S, nbr, cells, ccount, cell_of, box, ncell):
 @njit(cache=True)
 def _draw_pick(rng, n):
     """Sphere index k = ⌊u·N⌋, u = rng.random() (bias below N·2⁻⁵³)."""
-    k = int(rng.random() * n)
+    return _pick_index(rng.random(), n)
+
+
+@njit(cache=True, inline="always")
+def _pick_index(u, n):
+    """k = ⌊u·n⌋, at most n − 1."""
+    k = int(u * n)
     return k if k < n else n - 1
 
 
@@ -314,7 +373,7 @@ def fill_ring(rng, ring, n):
 
 
 @njit(cache=True)
-def _run(S, nbr, cells, ccount, cell_of, box, ncell, rng, n_moves,
+def _run(S, nbr, cells, ccount, cell_of, box, ncell, rng, pcg, n_moves,
          move, step, repeats, skin, margin, seq, seq_d, ring, counters):
     """Up to ``n_moves`` trial moves; return (moves done, 0 or GROW_* status).
 
@@ -349,15 +408,16 @@ def _run(S, nbr, cells, ccount, cell_of, box, ncell, rng, n_moves,
             # its replacement and prefetch its row and list; prefetch the
             # neighbours of the pick half-way along the ring (list now cached)
             i = ring[pos]
-            k = _draw_pick(rng, n)
+            k = _pick_index(_uniform(rng, pcg), n)
             ring[pos] = k
             _prefetch(S, k)
             for line in range(nbr.shape[1] // LIST_GRANULE):
                 _prefetch_line(nbr, k, line)
-            mid = ring[(pos + depth // 2) % depth]
+            half = pos + depth // 2  # ring positions wrap by a compare, not an integer division
+            mid = ring[half - depth if half >= depth else half]
             for q in range(1, nbr[mid, 0] + 1):
                 _prefetch(S, nbr[mid, q])
-            pos = (pos + 1) % depth
+            pos = pos + 1 if pos + 1 < depth else 0
             if move == PAPER:
                 norm = 0.0
                 while norm == 0.0:
@@ -371,9 +431,9 @@ def _run(S, nbr, cells, ccount, cell_of, box, ncell, rng, n_moves,
                 dz = gz * f
                 left = repeats
             else:
-                dx = step * (2.0 * rng.random() - 1.0)
-                dy = step * (2.0 * rng.random() - 1.0)
-                dz = step * (2.0 * rng.random() - 1.0)
+                dx = step * (2.0 * _uniform(rng, pcg) - 1.0)
+                dy = step * (2.0 * _uniform(rng, pcg) - 1.0)
+                dz = step * (2.0 * _uniform(rng, pcg) - 1.0)
                 left = 1
         ri = S[i, 3]
         tx = _wrap(S[i, 0] + dx, wlo0, whi0, L0)
@@ -423,7 +483,7 @@ def _run(S, nbr, cells, ccount, cell_of, box, ncell, rng, n_moves,
 
 
 @njit(cache=True)
-def advance(S, nbr, cells, ccount, cell_of, box, ncell, rng, n_moves,
+def advance(S, nbr, cells, ccount, cell_of, box, ncell, rng, pcg, n_moves,
             move, step, repeats, skin, margin, seq, seq_d, ring, counters):
     """Perform ``n_moves`` trial moves; return the (possibly enlarged) ``nbr`` and ``cells``.
 
@@ -437,11 +497,14 @@ def advance(S, nbr, cells, ccount, cell_of, box, ncell, rng, n_moves,
     METROPOLIS draws d_a = step·(2·rng.random() − 1) per axis and makes one
     trial. ``seq`` = [sphere, trials left, ring position] and ``seq_d`` = d
     carry a sequence cut by the budget over to the next call, so that any
-    split of the budget gives the same trajectory.
+    split of the budget gives the same trajectory. ``pcg``: rng's PCG64 state
+    (``_pcg64_next``), advanced in place instead of rng and handed back to it
+    by the caller (the same numbers, drawn without a call per number), or
+    empty to draw from rng itself.
     """
     done = 0
     while done < n_moves:
-        k, status = _run(S, nbr, cells, ccount, cell_of, box, ncell, rng, n_moves - done,
+        k, status = _run(S, nbr, cells, ccount, cell_of, box, ncell, rng, pcg, n_moves - done,
                          move, step, repeats, skin, margin, seq, seq_d, ring, counters)
         done += k
         nbr, cells = grow(status, nbr, cells)

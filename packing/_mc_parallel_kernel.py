@@ -160,8 +160,12 @@ def _pick(key, q, first, count, members):
 
 @njit(cache=True)
 def _domain_moves(g, first, count, q0, key, members, S, nbr, cells, ccount, cell_of, box, geo,
-                  ncell, step, skin, margin, buf, work, tally):
-    """Trials q0, …, count − 1 of domain g; return (next trial, 0) when done, or (the trial, GROW_*)."""
+                  ncell, step, skin, margin, buf, work, ring, tally):
+    """Trials q0, …, count − 1 of domain g; return (next trial, 0) when done, or (the trial, GROW_*).
+
+    ``ring`` (AHEAD,) int64 work array: the picks of trials q, …, q + AHEAD − 1
+    (trial q' at q' mod AHEAD), each drawn once.
+    """
     skin2 = 0.25 * skin * skin
     wlo0, wlo1, wlo2 = box[0, 0], box[0, 1], box[0, 2]
     whi0, whi1, whi2 = box[1, 0], box[1, 1], box[1, 2]
@@ -170,17 +174,20 @@ def _domain_moves(g, first, count, q0, key, members, S, nbr, cells, ccount, cell
     trials = accepted = slow = relists = outside = 0
     stop, status = count, 0
     lines = nbr.shape[1] // LIST_GRANULE
+    for q in range(q0, q0 + AHEAD):
+        ring[q % AHEAD] = _pick(key, q, first, count, members)
     for q in range(q0, count):
         # prefetch as packing._mc_kernel: the row and list of the pick AHEAD trials on, the
         # neighbours of the pick half-way there (its list now cached)
+        i = ring[q % AHEAD]
         k = _pick(key, q + AHEAD, first, count, members)
+        ring[q % AHEAD] = k
         _prefetch(S, k)
         for line in range(lines):
             _prefetch_line(nbr, k, line)
-        k = _pick(key, q + AHEAD // 2, first, count, members)
+        k = ring[(q + AHEAD // 2) % AHEAD]
         for r in range(1, nbr[k, 0] + 1):
             _prefetch(S, nbr[k, r])
-        i = _pick(key, q, first, count, members)
         tx = _wrap(S[i, 0] + step * (2.0 * uniform(key, 4 * q + 1) - 1.0), wlo0, whi0, L0)
         ty = _wrap(S[i, 1] + step * (2.0 * uniform(key, 4 * q + 2) - 1.0), wlo1, whi1, L1)
         tz = _wrap(S[i, 2] + step * (2.0 * uniform(key, 4 * q + 3) - 1.0), wlo2, whi2, L2)
@@ -222,22 +229,22 @@ def _domain_moves(g, first, count, q0, key, members, S, nbr, cells, ccount, cell
 
 @njit(cache=True, inline="always")
 def _task(g, t, seed, sweep, start, members, resume, status, S, nbr, cells, ccount, cell_of,
-          box, geo, ncell, step, skin, margin, bufs, stencils, idxs, cnts, tallies):
+          box, geo, ncell, step, skin, margin, bufs, stencils, idxs, cnts, rings, tallies):
     """Domain g from its trial resume[g] on the work arrays of thread t; status[g] = 0 or GROW_*."""
     work = (stencils[t], idxs[t], cnts[t])
     key = stream_key(seed, sweep, g + 1)
     resume[g], status[g] = _domain_moves(
         g, start[g], start[g + 1] - start[g], resume[g], key, members, S, nbr, cells, ccount, cell_of,
-        box, geo, ncell, step, skin, margin, bufs[t], work, tallies[g])
+        box, geo, ncell, step, skin, margin, bufs[t], work, rings[t], tallies[g])
 
 
 @njit(cache=True, parallel=True)
 def _phase(todo, ntodo, seed, sweep, start, members, resume, status, S, nbr, cells, ccount, cell_of,
-           box, geo, ncell, step, skin, margin, bufs, stencils, idxs, cnts, tallies):
+           box, geo, ncell, step, skin, margin, bufs, stencils, idxs, cnts, rings, tallies):
     """The domains todo[:ntodo] in parallel (:func:`_task`)."""
     for p in prange(ntodo):
         _task(todo[p], numba.get_thread_id(), seed, sweep, start, members, resume, status, S, nbr, cells,
-              ccount, cell_of, box, geo, ncell, step, skin, margin, bufs, stencils, idxs, cnts, tallies)
+              ccount, cell_of, box, geo, ncell, step, skin, margin, bufs, stencils, idxs, cnts, rings, tallies)
 
 
 @njit(cache=True, parallel=True)
@@ -276,6 +283,7 @@ def sweeps(S, nbr, cells, ccount, cell_of, box, ncell, grid, seed, first_sweep, 
     stencils = np.empty((pool, 27), np.int64)
     idxs = np.empty((pool, 3, 3), np.int64)
     cnts = np.empty((pool, 3), np.int64)
+    rings = np.empty((pool, AHEAD), np.int64)
     for sweep in range(first_sweep, first_sweep + n_sweeps):
         key = stream_key(seed, sweep, 0)
         for a in range(3):
@@ -305,11 +313,11 @@ def sweeps(S, nbr, cells, ccount, cell_of, box, ncell, grid, seed, first_sweep, 
                 bufs = np.empty((pool, 27 * cells.shape[1]), np.int32)
                 if threads > 1 and ntodo > 1:
                     _phase(todo, ntodo, seed, sweep, start, members, resume, status, S, nbr, cells, ccount,
-                           cell_of, box, geo, ncell, step, skin, margin, bufs, stencils, idxs, cnts, tallies)
+                           cell_of, box, geo, ncell, step, skin, margin, bufs, stencils, idxs, cnts, rings, tallies)
                 else:  # the same tasks without waking the thread pool
                     for p in range(ntodo):
                         _task(todo[p], 0, seed, sweep, start, members, resume, status, S, nbr, cells, ccount,
-                              cell_of, box, geo, ncell, step, skin, margin, bufs, stencils, idxs, cnts, tallies)
+                              cell_of, box, geo, ncell, step, skin, margin, bufs, stencils, idxs, cnts, rings, tallies)
                 stopped = 0
                 lists = False
                 deeper = False

@@ -174,7 +174,9 @@ class MonteCarlo(TrialCounts):
     the internal order (sorted by cells of side 2.5·r_max, a function of the
     input only), eight sequences ahead of use (prefetching); directions as
     g/``|g|`` from three ``rng.standard_normal()``, cube displacements as
-    step·(2u − 1) per axis (see ``packing._mc_kernel.advance``). The whole
+    step·(2u − 1) per axis (see ``packing._mc_kernel.advance``; Metropolis
+    draws its uniforms in the kernel from the Generator's PCG64 state, the
+    same numbers). The whole
     state (arrays, the Generator, a paper sequence cut by the budget, the
     look-ahead picks, tuning progress) lives in the object, so
     ``run(a); run(b)`` is bit-identical to ``run(a + b)`` and the object
@@ -394,10 +396,14 @@ class MonteCarlo(TrialCounts):
                 n_moves, self._step, self._codes, self._skin, self._margin, self._tie, self._max_events,
                 self._counters, self._sums)
         else:
-            nbr, cells = kernel.advance(
-                self._S, self._nbr, self._cells, self._ccount, self._cell_of,
-                self._box, self._ncell, self._rng, n_moves, _MOVES[self._move], self._step,
-                self._repeats, self._skin, self._margin, self._seq, self._seq_d, self._ring, self._counters)
+            pcg = _pcg_state(self._rng) if self._move == "metropolis" else _NO_PCG
+            try:
+                nbr, cells = kernel.advance(
+                    self._S, self._nbr, self._cells, self._ccount, self._cell_of,
+                    self._box, self._ncell, self._rng, pcg, n_moves, _MOVES[self._move], self._step,
+                    self._repeats, self._skin, self._margin, self._seq, self._seq_d, self._ring, self._counters)
+            finally:
+                _set_pcg_state(self._rng, pcg)
         self.adopt_lists(nbr, cells)
         self._wall_time += time.perf_counter() - start
 
@@ -688,6 +694,27 @@ def default_skin(move, step, r_mean, number_density):
         return r_mean
     twelve = (12.0 / (4.0 / 3.0 * math.pi * number_density)) ** (1.0 / 3.0) - 2.0 * r_mean
     return min(max(twelve, 2.7 * math.sqrt(step * r_mean)), 3.0 * r_mean)
+
+
+_NO_PCG = np.zeros(0, np.uint64)
+_WORD = (1 << 64) - 1
+
+
+def _pcg_state(rng):
+    """rng's PCG64 state as the kernel's uint64 [s_lo, s_hi, inc_lo, inc_hi] (empty for another bit generator)."""
+    state = rng.bit_generator.state
+    if state["bit_generator"] != "PCG64":
+        return _NO_PCG
+    s, inc = state["state"]["state"], state["state"]["inc"]
+    return np.array([s & _WORD, s >> 64, inc & _WORD, inc >> 64], np.uint64)
+
+
+def _set_pcg_state(rng, pcg):
+    """Hand the state advanced by the kernel back to rng (nothing for an empty ``pcg``)."""
+    if pcg.size:
+        state = rng.bit_generator.state
+        state["state"]["state"] = int(pcg[0]) | int(pcg[1]) << 64
+        rng.bit_generator.state = state
 
 
 def _domain_grid(lo, hi, periodic, r_max, skin, margin, box):

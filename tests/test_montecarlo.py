@@ -420,3 +420,16 @@ def test_lists_and_cells_grow_mid_run():
     assert same_state(whole, parts)
     assert np.array_equal(whole.centres[whole.order], ref.x)
     assert_valid(whole.packing)
+
+
+def test_metropolis_draws_the_generators_own_stream():
+    """The kernel draws Metropolis uniforms from the Generator's PCG64 state: after T trial moves the
+    Generator stands where numpy's own PCG64(seed) stands after 8 + 4·T random() calls (eight look-ahead
+    picks, then a pick and three displacement components per trial), and keeps drawing the same numbers."""
+    mc = MonteCarlo(fcc_packing(0.5, 3), move="metropolis", seed=11)
+    mc.run_moves(1000)
+    mc.run_moves(357)
+    reference = np.random.Generator(np.random.PCG64(11))
+    reference.random(8 + 4 * 1357)
+    assert mc._rng.bit_generator.state == reference.bit_generator.state
+    assert np.array_equal(mc._rng.random(5), reference.random(5))
