@@ -57,30 +57,42 @@ AHEAD = 8
 LIST_GRANULE = 16
 
 
-@intrinsic
-def _prefetch_line(typingctx, array, index, line):
-    """Prefetch cache line ``line`` (0, 1, …) of row ``array[index]`` (64-byte lines)."""
-    if not (isinstance(array, types.Array) and isinstance(index, types.Integer)
-            and isinstance(line, types.Integer)):
-        return None
+def _prefetch_intrinsic(locality):
+    """An intrinsic ``f(array, index, line)`` that prefetches cache line ``line`` (0, 1, …) of row
+    ``array[index]`` (64-byte lines), llvm.prefetch locality ``locality`` (1: prefetcht2, into L2/L3;
+    3: prefetcht0, into L1)."""
 
-    def codegen(context, builder, signature, args):
-        ary = context.make_array(signature.args[0])(context, builder, args[0])
-        row = builder.mul(context.cast(builder, args[1], signature.args[1], types.intp),
-                          builder.extract_value(ary.strides, 0))
-        extra = builder.mul(context.cast(builder, args[2], signature.args[2], types.intp),
-                            ir.Constant(row.type, 64))
-        byte_ptr = ir.IntType(8).as_pointer()
-        address = builder.gep(builder.bitcast(ary.data, byte_ptr), [builder.add(row, extra)])
-        i32 = ir.IntType(32)
-        fn = cgutils.get_or_insert_function(
-            builder.module, ir.FunctionType(ir.VoidType(), [byte_ptr, i32, i32, i32]), "llvm.prefetch.p0i8")
-        # read, locality 1 (prefetcht2: into L2/L3, not L1: under many misses in
-        # flight this measured faster than prefetcht0), data cache
-        builder.call(fn, [address, ir.Constant(i32, 0), ir.Constant(i32, 1), ir.Constant(i32, 1)])
-        return context.get_dummy_value()
+    def prefetch(typingctx, array, index, line):
+        if not (isinstance(array, types.Array) and isinstance(index, types.Integer)
+                and isinstance(line, types.Integer)):
+            return None
 
-    return types.void(array, index, line), codegen
+        def codegen(context, builder, signature, args):
+            ary = context.make_array(signature.args[0])(context, builder, args[0])
+            row = builder.mul(context.cast(builder, args[1], signature.args[1], types.intp),
+                              builder.extract_value(ary.strides, 0))
+            extra = builder.mul(context.cast(builder, args[2], signature.args[2], types.intp),
+                                ir.Constant(row.type, 64))
+            byte_ptr = ir.IntType(8).as_pointer()
+            address = builder.gep(builder.bitcast(ary.data, byte_ptr), [builder.add(row, extra)])
+            i32 = ir.IntType(32)
+            fn = cgutils.get_or_insert_function(
+                builder.module, ir.FunctionType(ir.VoidType(), [byte_ptr, i32, i32, i32]), "llvm.prefetch.p0i8")
+            # read, the given locality, data cache
+            builder.call(fn, [address, ir.Constant(i32, 0), ir.Constant(i32, locality), ir.Constant(i32, 1)])
+            return context.get_dummy_value()
+
+        return types.void(array, index, line), codegen
+
+    prefetch.__name__ = prefetch.__qualname__ = f"prefetch_locality_{locality}"
+    return intrinsic(prefetch)
+
+
+# The checkerboard kernel prefetches into L2/L3 (prefetcht2: prefetcht0 measured 0.92-0.95x there at
+# N = 1e6), the sequential one into L1 (prefetcht0: 1.04-1.16x prefetcht2 at N = 1e4, 1.05-1.12x at 1e6,
+# interleaved A/B on a shared machine); speed only.
+_prefetch_line = _prefetch_intrinsic(1)
+_prefetch_line_l1 = _prefetch_intrinsic(3)
 
 
 # numpy's PCG64: state ← state·M + inc (mod 2¹²⁸), output XSL-RR (O'Neill 2014)
@@ -137,6 +149,12 @@ def _uniform(rng, pcg):
 def _prefetch(array, index):
     """Prefetch the first cache line of row ``array[index]``."""
     _prefetch_line(array, index, 0)
+
+
+@njit(cache=True, inline="always")
+def _prefetch_l1(array, index):
+    """Prefetch the first cache line of row ``array[index]`` into L1."""
+    _prefetch_line_l1(array, index, 0)
 
 
 @njit(cache=True, inline="always")
@@ -410,13 +428,13 @@ def _run(S, nbr, cells, ccount, cell_of, box, ncell, rng, pcg, n_moves,
             i = ring[pos]
             k = _pick_index(_uniform(rng, pcg), n)
             ring[pos] = k
-            _prefetch(S, k)
+            _prefetch_l1(S, k)
             for line in range(nbr.shape[1] // LIST_GRANULE):
-                _prefetch_line(nbr, k, line)
+                _prefetch_line_l1(nbr, k, line)
             half = pos + depth // 2  # ring positions wrap by a compare, not an integer division
             mid = ring[half - depth if half >= depth else half]
             for q in range(1, nbr[mid, 0] + 1):
-                _prefetch(S, nbr[mid, q])
+                _prefetch_l1(S, nbr[mid, q])
             pos = pos + 1 if pos + 1 < depth else 0
             if move == PAPER:
                 norm = 0.0
