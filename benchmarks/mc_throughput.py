@@ -16,6 +16,14 @@ schedule timed in the same run from the same start: trial moves/s, per core
 (divided by the threads), speed-up over one thread and over the sequential
 schedule.
 
+Two runs at once (``--concurrent``, at the checkerboard sizes): the
+sequential Metropolis schedule timed alone in one process, then in two
+processes started together (synchronised by a barrier), each on its own core.
+Each one's rate over the solo rate says what the second core adds to work of
+that kind on this machine: 1 for independent cores; less when the two share a
+physical core's execution units (virtual CPUs that are hyperthreads of one
+core) or the memory bandwidth. It bounds any speed-up from 1 to 2 threads.
+
 Peak memory is the tracemalloc peak while the engine is built and run (the
 numpy arrays of its state and temporaries; the FCC packing itself excluded).
 
@@ -76,6 +84,8 @@ def parse_args(argv=None):
     parser.add_argument("--min-moves", type=float, default=4e6,
                         help="small N: repeat the timing until this many trial moves are timed (default 4e6; "
                              "a quarter of it for the baseline)")
+    parser.add_argument("--concurrent", action=argparse.BooleanOptionalAction, default=True,
+                        help="time two single-thread runs at once against one alone (default: yes)")
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--out", type=Path, default=None,
                         help=f"markdown output (default {RESULTS}; with --quick {QUICK_RESULTS}; the checkerboard "
@@ -98,6 +108,45 @@ def warm_up_jit():
         BaselineMC(tiny, move=move).run_moves(100)
     for threads in (1, 2):
         MonteCarlo(fcc_packing(0.5, 10), move="metropolis", schedule="checkerboard", skin=0.4, threads=threads).run(2)
+
+
+def _timed_process(n_target, density, args, barrier, results):
+    """One sequential Metropolis run in this process: warm up, wait at ``barrier``, time; put moves/s on ``results``."""
+    mc = MonteCarlo(fcc_packing(density, round((n_target / 4) ** (1 / 3))), move="metropolis", seed=args.seed)
+    mc.run(args.warmup)
+    moves = int(max(args.parallel_sweeps * mc.n, args.min_moves))
+    barrier.wait()
+    began = time.process_time()
+    mc.run_moves(moves)
+    results.put(moves / (time.process_time() - began))
+
+
+def concurrent_rates(n_target, density, args):
+    """(solo rate, [rates of two runs at once]) of the sequential Metropolis schedule, best of ``args.repeats``."""
+    import multiprocessing
+
+    context = multiprocessing.get_context("fork")
+    best = {1: [0.0], 2: [0.0, 0.0]}
+    for _ in range(args.repeats):
+        for count in (1, 2):
+            barrier, results = context.Barrier(count), context.Queue()
+            workers = [context.Process(target=_timed_process, args=(n_target, density, args, barrier, results))
+                       for _ in range(count)]
+            for worker in workers:
+                worker.start()
+            rates = sorted(results.get() for _ in workers)
+            for worker in workers:
+                worker.join()
+            best[count] = [max(a, b) for a, b in zip(best[count], rates)]
+    return best[1][0], best[2]
+
+
+def concurrent_table(rows):
+    body = [[f"{r['n']:,}", f"{r['p']:.2f}", f"{r['solo']:.3g}", " / ".join(f"{x:.3g}" for x in r["pair"]),
+             f"{min(r['pair']) / r['solo']:.2f}–{max(r['pair']) / r['solo']:.2f}",
+             f"{sum(r['pair']) / r['solo']:.2f}×"] for r in rows]
+    return markdown_table(["N", "p", "one run alone (trial moves/CPU s)", "each of two at once", "each / alone",
+                           "two together / alone"], body, align="r" * 6)
 
 
 def best_rate(make, moves, repeats, threads=None, cpu=None):
@@ -238,6 +287,12 @@ def main(argv=None):
             parallel_rows.append(row)
             print(f"N={row['n']:>9,} p={row['p']:.2f} checkerboard T={row['threads']} {row['rate']:.3g} moves/s "
                   f"(sequential {row['seq_rate']:.3g}), acceptance {row['acceptance']:.3f}", flush=True)
+    concurrent_rows = []
+    for n in args.parallel_sizes if args.concurrent else []:
+        solo, pair = concurrent_rates(n, args.parallel_density, args)
+        k = round((n / 4) ** (1 / 3))
+        concurrent_rows.append({"n": 4 * k**3, "p": args.parallel_density, "solo": solo, "pair": pair})
+        print(f"N={4 * k**3:>9,} alone {solo:.3g}, two at once {pair[0]:.3g} / {pair[1]:.3g}", flush=True)
     cpu = cpu_name()
     text = "\n".join([
         "# MC translation throughput",
@@ -264,6 +319,12 @@ def main(argv=None):
            "its own warm-up. Left domain: share of trial moves rejected for leaving their domain. Same bits: the "
            "final centres of every thread count are identical.", "",
            checkerboard_table(parallel_rows), ""] if parallel_rows else []),
+        *(["## Two runs at once (what the second core adds)", "",
+           f"Sequential Metropolis, FCC start, {args.warmup:g} untimed sweeps, then at least "
+           f"{args.parallel_sweeps} sweeps timed in CPU seconds: one process alone, then two processes started "
+           f"together, best of {args.repeats}. Each of two at once / alone = 1: independent cores; below 1: the "
+           "two share a core's execution units or the memory bandwidth, which bounds the speed-up from 1 to 2 "
+           "threads of work of that kind.", "", concurrent_table(concurrent_rows), ""] if concurrent_rows else []),
     ])
     print()
     print(text)
