@@ -30,6 +30,7 @@ from pathlib import Path
 from morphopack.analysis.atomic import atomic_write
 from morphopack.workflows.studies.convergence import ConvergenceStudySettings, run_convergence_study
 from morphopack.workflows.studies.pressure import PressureSettings, pressure_check, pressure_markdown
+from morphopack.workflows.studies.tables import parse_densities
 
 RESULTS = Path(__file__).resolve().parent / "results"
 
@@ -59,6 +60,10 @@ def parse_args(argv=None):
     parser.add_argument("--seeds", type=int, default=None, help="seeds per density and move rule (default 3)")
     parser.add_argument("--sweeps", type=int, default=None,
                         help="sweeps (trial moves per sphere) per run at most (default 100000)")
+    parser.add_argument("--densities", type=parse_densities, default=None,
+                        help="volume fractions, comma separated or 'a,b,...,c' (default 0.20,0.25,...,0.60)")
+    parser.add_argument("--moves", type=lambda text: text.split(","), default=None,
+                        help="move rules, comma separated (default paper,metropolis)")
     return parser.parse_args(argv)
 
 
@@ -75,7 +80,8 @@ def study_settings(args) -> tuple:
     """The study's settings from the preset and the size options, and the results-file suffix."""
     preset = dict(QUICK if args.quick else FULL)
     preset.update({key: value for key, value in (("cells", args.cells), ("seeds", args.seeds),
-                                                  ("sweeps", args.sweeps)) if value is not None})
+                                                  ("sweeps", args.sweeps), ("densities", args.densities),
+                                                  ("moves", args.moves)) if value is not None})
     suffix = "_quick" if args.quick else ""
     if preset["cells"] != (QUICK if args.quick else FULL)["cells"]:
         suffix += f"_n{4 * preset['cells'] ** 3}"
