@@ -216,7 +216,7 @@ def remarks(rows):
             backbone = ("no backbone" if math.isnan(r["z_nr"])
                         else f"Z_nr {r['z_nr']:.2f} among the {1 - r['rattlers']:.1%} non-rattlers")
             why = (" A frictional packing holds with fewer contacts (down to d + 1 = 4 at infinite friction): "
-                   "not jammed as a frictionless packing is what it should be." if "friction" in r["protocol"] else "")
+                   "frictionless counting rightly finds it not jammed." if "friction" in r["protocol"] else "")
             notes.append(f"{r['generator']} ({r['n']:,} spheres): isostatic at no contact tolerance up to "
                          f"{r['tolerance']:.0e}; there {backbone}, short of the 3·N_nr − 2 contacts a frictionless "
                          f"backbone needs (Z_nr ≈ 2d = 6).{why}")
@@ -259,7 +259,7 @@ def scaling(a, b):
     if b["n"] >= 1e6:
         return f"{head}: N = {b['n']:,} measured, {b['cpu'] / 60:.1f} CPU min and {b['peak_mb'] / 1024:.2f} GB."
     return (f"{head}: N = 10⁶ would take about {t6 / 60:.0f} CPU min and {m6 / 1024:.1f} GB (extrapolated from "
-            "these two points, not run).")
+            "these two points; `--only-large --large 1000000` measures it: dense_packings_large.md).")
 
 
 def large_only(machine, n, args):

@@ -201,10 +201,9 @@ def _checked(packing, tolerance) -> float:
     return tolerance
 
 
-def _network(packing: Packing, near: _Near, tolerance: float) -> ContactNetwork:
-    """The network of the contacts in ``near`` at ``tolerance``, rattlers removed iteratively."""
+def _network(packing: Packing, pairs, walls, tolerance: float) -> ContactNetwork:
+    """The network of the contacts ``pairs`` and ``walls`` (at ``tolerance``), rattlers removed iteratively."""
     n = packing.n
-    pairs, walls = near.within(tolerance)
     wall_count = np.bincount(walls[:, 0], minlength=n) if len(walls) else np.zeros(n, np.int64)
     contacts = np.bincount(pairs.ravel(), minlength=n) + wall_count
     rattler = np.zeros(n, bool)
@@ -223,7 +222,7 @@ def _network(packing: Packing, near: _Near, tolerance: float) -> ContactNetwork:
 def contact_network(packing: Packing, tolerance=TOLERANCE) -> ContactNetwork:
     """Contact network at the relative gap ``tolerance``, rattlers removed iteratively (module docstring)."""
     tolerance = _checked(packing, tolerance)
-    return _network(packing, _near(packing, tolerance), tolerance)
+    return _network(packing, *_near(packing, tolerance).within(tolerance), tolerance)
 
 
 @dataclass(frozen=True, eq=False)
@@ -285,10 +284,10 @@ def isostatic_tolerance(packing: Packing, tolerances=SCAN_TOLERANCES) -> Isostat
         raise InputError("isostatic_tolerance needs increasing tolerances")
     largest = _checked(packing, tolerances[-1])
     _checked(packing, tolerances[0])
-    near = _near(packing, largest)
-    z = np.array([(2 * len(pairs) + len(walls)) / packing.n for pairs, walls in map(near.within, tolerances)])
-    for tolerance in tolerances:
-        network = _network(packing, near, float(tolerance))
+    contacts = list(map(_near(packing, largest).within, tolerances))
+    z = np.array([(2 * len(pairs) + len(walls)) / packing.n for pairs, walls in contacts])
+    for tolerance, (pairs, walls) in zip(tolerances, contacts):
+        network = _network(packing, pairs, walls, float(tolerance))
         if network.isostatic:
             return IsostaticScan(float(tolerance), network, tolerances, z)
     return IsostaticScan(None, network, tolerances, z)

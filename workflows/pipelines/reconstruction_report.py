@@ -216,8 +216,8 @@ def order_metrics(reference, structures):
         packings = {"reference": reference.packing, **packings}
     for name, p in packings.items():
         try:
-            out["Q6"][name] = steinhardt_q6(p)
             certificate = certify(p).as_dict() if reference.container.is_box and p.n > 12 else None
+            out["Q6"][name] = steinhardt_q6(p) if certificate is None else certificate["q6"]
             out["certificate"][name] = None if certificate is None else {k: certificate[k] for k in CERTIFICATE_KEYS}
         except Exception as error:  # freud may refuse tiny systems; report, do not fail the run
             out["Q6"].setdefault(name, None)
