@@ -69,8 +69,8 @@ from ._mc_kernel import (ACCEPTED, AHEAD, GROW_CELLS, GROW_LISTS, LIST_GRANULE, 
                          _inside_walls, _list_overlap, _mi, _prefetch, _prefetch_line, _relist, _slow_search, _wrap,
                          grow)
 
-# spheres from which the domains are assigned in parallel
-_PARALLEL_ASSIGN = 1 << 16
+# spheres from which they are sorted by domain in parallel
+_PARALLEL_SORT = 1 << 16
 # columns of the per-domain tallies: the counters of packing._mc_kernel (TRIALS … RELISTS), then
 # the trials rejected because t left the sphere's domain
 OUTSIDE = 4
@@ -247,11 +247,75 @@ def _phase(todo, ntodo, seed, sweep, start, members, resume, status, S, nbr, cel
               ccount, cell_of, box, geo, ncell, step, skin, margin, bufs, stencils, idxs, cnts, rings, tallies)
 
 
+@njit(cache=True, inline="always")
+def _block(b, blocks, n):
+    """Spheres lo, …, hi − 1 of block b of ``blocks`` equal blocks of n."""
+    return b * n // blocks, (b + 1) * n // blocks
+
+
+@njit(cache=True, inline="always")
+def _count_block(b, blocks, S, geo, box, dom, counts):
+    """dom[i] = domain of sphere i for the spheres of block b; counts[b, g] = how many of them lie in g."""
+    lo, hi = _block(b, blocks, S.shape[0])
+    counts[b, :] = 0
+    for i in range(lo, hi):
+        g = _domain(S[i, 0], S[i, 1], S[i, 2], geo, box)
+        dom[i] = g
+        counts[b, g] += 1
+
+
+@njit(cache=True, inline="always")
+def _scatter_block(b, blocks, dom, slots, members):
+    """members[slots[b, g]++] = i for the spheres i of block b, in order (slots: the block's first slot per domain)."""
+    lo, hi = _block(b, blocks, dom.shape[0])
+    for i in range(lo, hi):
+        g = dom[i]
+        members[slots[b, g]] = i
+        slots[b, g] += 1
+
+
 @njit(cache=True, parallel=True)
-def _assign(S, geo, box, dom):
-    """dom[i] = domain of sphere i, in parallel."""
-    for i in prange(S.shape[0]):
-        dom[i] = _domain(S[i, 0], S[i, 1], S[i, 2], geo, box)
+def _count_parallel(S, geo, box, dom, counts):
+    for b in prange(counts.shape[0]):
+        _count_block(b, counts.shape[0], S, geo, box, dom, counts)
+
+
+@njit(cache=True, parallel=True)
+def _scatter_parallel(dom, slots, members):
+    for b in prange(slots.shape[0]):
+        _scatter_block(b, slots.shape[0], dom, slots, members)
+
+
+@njit(cache=True)
+def sort_by_domain(S, geo, box, dom, counts, start, members, parallel):
+    """The spheres grouped by domain: members[start[g]:start[g + 1]] lists those of domain g, in increasing index.
+
+    A stable counting sort in ``counts.shape[0]`` blocks of consecutive
+    spheres: each block counts its spheres per domain (``dom``, ``counts``
+    work arrays), the prefix sums over (domain, block) give every block its
+    first slot per domain, and each block writes its spheres from there. The
+    result is that of one serial pass for any number of blocks; the blocks
+    run in parallel when ``parallel`` is true.
+    """
+    blocks, m = counts.shape
+    if parallel:
+        _count_parallel(S, geo, box, dom, counts)
+    else:
+        for b in range(blocks):
+            _count_block(b, blocks, S, geo, box, dom, counts)
+    total = 0
+    for g in range(m):
+        start[g] = total
+        for b in range(blocks):
+            c = counts[b, g]
+            counts[b, g] = total  # now the block's first slot in domain g
+            total += c
+    start[m] = total
+    if parallel:
+        _scatter_parallel(dom, counts, members)
+    else:
+        for b in range(blocks):
+            _scatter_block(b, blocks, dom, counts, members)
 
 
 @njit(cache=True)
@@ -272,9 +336,10 @@ def sweeps(S, nbr, cells, ccount, cell_of, box, ncell, grid, seed, first_sweep, 
     colour = np.empty(m, np.int64)
     for g in range(m):
         colour[g] = _colour(g, geo)
-    dom = np.empty(n, np.int64)
+    dom = np.empty(n, np.int32)
+    blocks = threads if threads > 1 and n >= _PARALLEL_SORT else 1
+    counts = np.empty((blocks, m), np.int64)
     start = np.zeros(m + 1, np.int64)
-    fill = np.empty(m, np.int64)
     members = np.empty(n, np.int32)
     resume = np.zeros(m, np.int64)
     status = np.zeros(m, np.int64)
@@ -288,20 +353,7 @@ def sweeps(S, nbr, cells, ccount, cell_of, box, ncell, grid, seed, first_sweep, 
         key = stream_key(seed, sweep, 0)
         for a in range(3):
             geo[ORIGIN, a] = grid[ORIGIN, a] - uniform(key, a) * grid[WIDTH, a]
-        if threads > 1 and n >= _PARALLEL_ASSIGN:
-            _assign(S, geo, box, dom)
-        else:
-            for i in range(n):
-                dom[i] = _domain(S[i, 0], S[i, 1], S[i, 2], geo, box)
-        start[:] = 0
-        for i in range(n):
-            start[dom[i] + 1] += 1
-        for g in range(m):
-            start[g + 1] += start[g]
-            fill[g] = start[g]
-        for i in range(n):
-            members[fill[dom[i]]] = i
-            fill[dom[i]] += 1
+        sort_by_domain(S, geo, box, dom, counts, start, members, blocks > 1)
         for c in range(8):
             ntodo = 0
             for g in range(m):

@@ -121,6 +121,29 @@ def test_same_colour_domains_are_a_domain_apart():
         assert np.all(far[same]) and same.sum() > 500
 
 
+@pytest.mark.parametrize("blocks", [1, 2, 3])
+def test_sort_by_domain_is_a_stable_counting_sort(blocks):
+    """The spheres grouped by domain, in increasing index within each, as numpy's stable argsort of the
+    domain indices; the same for any number of blocks, parallel or not."""
+    lo, hi, periodic = np.zeros(3), np.array([20.0, 13.0, 9.0]), np.array([True, False, True])
+    grid = parallel.domain_grid(lo, hi, periodic, 4.2)
+    geo = grid.copy()
+    geo[parallel.ORIGIN] = lo - 0.37 * grid[parallel.WIDTH]
+    box = np.stack([lo, hi, hi - lo])
+    rng = np.random.default_rng(2)
+    S = np.zeros((5000, 8))
+    S[:, :3] = rng.uniform(lo, hi, size=(5000, 3))
+    m = int(np.prod(geo[parallel.COUNT]))
+    expected = domain_of(S[:, :3], geo, box)
+    for run_parallel in (False, True):
+        dom, counts = np.empty(len(S), np.int32), np.empty((blocks, m), np.int64)
+        start, members = np.empty(m + 1, np.int64), np.empty(len(S), np.int32)
+        parallel.sort_by_domain(S, geo, box, dom, counts, start, members, run_parallel)
+        assert np.array_equal(dom, expected)
+        assert np.array_equal(members, np.argsort(expected, kind="stable"))
+        assert np.array_equal(np.diff(start), np.bincount(expected, minlength=m)) and start[0] == 0
+
+
 def domain_of(points, geo, box):
     """Linear domain index of every point (numpy, after the kernel's rule: u = x − origin, wrapped, ⌊u/D⌋)."""
     count = geo[parallel.COUNT].astype(int)
