@@ -106,18 +106,22 @@ def uniform(key, k):
     return np.float64(_mix(key + np.uint64(k + 1) * _GAMMA) >> np.uint64(11)) * _UNIT
 
 
-def domain_grid(lo, hi, periodic, min_width):
+def domain_grid(lo, hi, periodic, min_width, target_width=0.0):
     """Domains per axis: the geometry rows (origin, width D, count, periodic, 1/D) before the shift.
 
-    A periodic axis of length L gets the largest even n ≤ L/min_width
-    domains of L/n (one domain when L < 2·min_width); a closed axis
-    n = max(1, ⌊L/min_width⌋) domains of L/n, plus one for the shift (the
-    first and the last cut by the walls).
+    An axis of length L fits f = ⌊L/min_width⌋ domains; with a
+    ``target_width`` D_t > 0 it gets n = min(f, max(4, ⌊L/D_t⌋)) of them (the
+    fewest near D_t wide, still four per axis where they fit), otherwise
+    n = f. A periodic axis takes the largest even count ≤ n (or one domain
+    when n < 2) of L/count; a closed axis max(1, n) domains of L/n, plus one
+    for the shift (the first and the last cut by the walls).
     """
     geo = np.zeros((5, 3))
     for a in range(3):
         length = float(hi[a] - lo[a])
         fit = int(np.floor(length / min_width))
+        if target_width > 0.0:
+            fit = min(fit, max(4, int(np.floor(length / target_width))))
         if periodic[a]:
             count = fit - fit % 2 if fit >= 2 else 1
             geo[:, a] = (lo[a], length / count, count, 1.0, count / length)

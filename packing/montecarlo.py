@@ -68,6 +68,12 @@ _MOVES = {"paper": kernel.PAPER, "metropolis": kernel.METROPOLIS, EVENT_CHAIN: N
 #: :mod:`packing._mc_parallel_kernel` (metropolis only), parallel and the same for any thread count.
 SEQUENTIAL, CHECKERBOARD = "sequential", "checkerboard"
 SCHEDULES = (SEQUENTIAL, CHECKERBOARD)
+#: Mean spheres per checkerboard domain where the box is large enough. A domain's rows, lists and
+#: the shell of neighbours its moves read then stay in a core's L2 cache for the domain's n_g trials
+#: and fewer trials leave their domain: at N = 1e6, p = 0.50 one thread runs some 25 % more trial
+#: moves/s than with the smallest domains (7.8 R, 57 spheres), and two threads likewise
+#: (benchmarks/mc_throughput.py; 500-4000 measured alike).
+DOMAIN_SPHERES = 1000
 #: Default mean event-chain length ℓ/R_mean. At p = 0.50 (N = 2048) the CPU time for the
 #: self-intermediate scattering function to decay and for the mean-square displacement to reach
 #: (2R)² is flat within the noise for ℓ = 1–30 R and worse at 100 R (benchmarks/event_chain.py,
@@ -328,7 +334,7 @@ class MonteCarlo(TrialCounts):
             kernel.fill_ring(self._rng, self._ring, n)
             self._counters = np.zeros(4, np.int64)  # trials, accepted, slow-path trials, re-listings
         self._schedule = schedule
-        self._grid = _domain_grid(lo, hi, periodic, r_max, skin, margin, box)
+        self._grid = _domain_grid(lo, hi, periodic, n, r_max, skin, margin, box)
         self._sweeps = 0  # checkerboard sweeps done (the sweep index of the random streams)
         self._outside = np.zeros(1, np.int64)  # checkerboard trials rejected for leaving their domain
         self._threads = 1
@@ -382,12 +388,14 @@ class MonteCarlo(TrialCounts):
             threads = min(self._threads, pool)
             before = numba.get_num_threads()
             numba.set_num_threads(threads)
+            chunk = numba.set_parallel_chunksize(1)  # domains handed out one at a time: no idle thread at a phase's end
             try:
                 nbr, cells = parallel.sweeps(
                     self._S, self._nbr, self._cells, self._ccount, self._cell_of, self._box, self._ncell,
                     self._grid, self._seed, self._sweeps, count, self._step, self._skin, self._margin,
                     self._counters, self._outside, threads, pool)
             finally:
+                numba.set_parallel_chunksize(chunk)
                 numba.set_num_threads(before)
             self._sweeps += count
         elif self._move == EVENT_CHAIN:
@@ -660,7 +668,7 @@ class MonteCarlo(TrialCounts):
         need(self._counters.dtype == np.int64 and np.all(self._counters >= 0), "counters")
         need(self._schedule == SEQUENTIAL or (self._schedule == CHECKERBOARD and self._move == "metropolis"),
              "schedule")
-        need(np.array_equal(self._grid, _domain_grid(self._lo, self._hi, self._periodic, float(self._radii.max()),
+        need(np.array_equal(self._grid, _domain_grid(self._lo, self._hi, self._periodic, n, float(self._radii.max()),
                                                      self._skin, self._margin, self._box)), "domains")
         need(isinstance(self._sweeps, int) and 0 <= self._sweeps <= self.trial_moves // n
              and isinstance(self._threads, int) and self._threads >= 1 and self._outside.shape == (1,)
@@ -717,12 +725,15 @@ def _set_pcg_state(rng, pcg):
         rng.bit_generator.state = state
 
 
-def _domain_grid(lo, hi, periodic, r_max, skin, margin, box):
+def _domain_grid(lo, hi, periodic, n, r_max, skin, margin, box):
     """Checkerboard domains (:func:`packing._mc_parallel_kernel.domain_grid`) at least
-    max(4·r_max + 3·skin, 2·h + skin/2) wide, h the largest Verlet cell side (plus margins)."""
+    max(4·r_max + 3·skin, 2·h + skin/2) wide, h the largest Verlet cell side (plus margins), and
+    near D_t = (K·V/N)^(1/3) wide, K = ``DOMAIN_SPHERES`` spheres in a domain on average (V the box
+    volume, N the spheres)."""
     cell = float(np.max(1.0 / box[7]))
     width = max(4.0 * r_max + 3.0 * skin, 2.0 * cell + 0.5 * skin) + 4.0 * margin
-    return parallel.domain_grid(lo, hi, periodic, width * (1.0 + 1e-9))
+    target = (DOMAIN_SPHERES * float(np.prod(np.asarray(hi, float) - np.asarray(lo, float))) / n) ** (1.0 / 3.0)
+    return parallel.domain_grid(lo, hi, periodic, width * (1.0 + 1e-9), target)
 
 
 def _max_events(chain_length):

@@ -99,12 +99,15 @@ def test_seed_and_schedule_change_the_trajectory(dense):
         assert not np.array_equal(runs[0].centres, other.centres)
 
 
-def test_same_colour_domains_are_a_domain_apart():
-    """Brute force: points of two different domains of one colour are at least D_min apart (minimum image)."""
-    lo, hi, periodic = np.zeros(3), np.array([20.0, 13.0, 9.0]), np.array([True, False, True])
+@pytest.mark.parametrize("x_length, target, counts", [(20.0, 0.0, [4, 4, 2]), (60.0, 10.0, [6, 4, 2]),
+                                                      (60.0, 40.0, [4, 4, 2])])
+def test_same_colour_domains_are_a_domain_apart(x_length, target, counts):
+    """Brute force: points of two different domains of one colour are at least D_min apart (minimum image);
+    a target width gives the fewest domains near it, four per axis where they fit."""
+    lo, hi, periodic = np.zeros(3), np.array([x_length, 13.0, 9.0]), np.array([True, False, True])
     width = 4.2
-    grid = parallel.domain_grid(lo, hi, periodic, width)
-    assert list(grid[parallel.COUNT]) == [4, 4, 2] and np.all(grid[parallel.WIDTH] >= width)
+    grid = parallel.domain_grid(lo, hi, periodic, width, target)
+    assert list(grid[parallel.COUNT]) == counts and np.all(grid[parallel.WIDTH] >= width)
     rng = np.random.default_rng(1)
     points = rng.uniform(lo, hi, size=(800, 3))
     box = np.stack([lo, hi, hi - lo])
