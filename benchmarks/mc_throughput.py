@@ -149,11 +149,11 @@ def concurrent_table(rows):
                            "two together / alone"], body, align="r" * 6)
 
 
-def best_rate(make, moves, repeats, threads=None, cpu=None):
-    """Fastest of ``repeats`` timings (moves/s) of ``moves`` trial moves, each on a fresh
-    copy of the same state (``make()`` returns an object with ``run_moves``), so that
-    every timing does exactly the same work (on ``threads`` threads if given); returns (rate, last copy).
-    ``cpu``, a list, gets the best moves per CPU second of the process (all its threads)."""
+def best_rate(make, moves, repeats, threads=None):
+    """Fastest of ``repeats`` timings of ``moves`` trial moves, each on a fresh copy of the same
+    state (``make()`` returns an object with ``run_moves``), so that every timing does exactly the
+    same work (on ``threads`` threads if given); returns (moves/s, moves per CPU second of the
+    process, all its threads, the last copy)."""
     best = best_cpu = 0.0
     for _ in range(repeats):
         engine = make()
@@ -163,9 +163,7 @@ def best_rate(make, moves, repeats, threads=None, cpu=None):
         engine.run_moves(moves)
         best = max(best, moves / (time.perf_counter() - began))
         best_cpu = max(best_cpu, moves / max(time.process_time() - began_cpu, 1e-9))
-    if cpu is not None:
-        cpu.append(best_cpu)
-    return best, engine
+    return best, best_cpu, engine
 
 
 def measure(n_target, density, move, args):
@@ -186,7 +184,7 @@ def measure(n_target, density, move, args):
     snapshot = pickle.dumps(warm)
     moves = round(args.sweeps * n)
     repeats = min(50, max(args.repeats, math.ceil(args.min_moves / moves)))
-    rate, timed = best_rate(lambda: pickle.loads(snapshot), moves, repeats)
+    rate, _, timed = best_rate(lambda: pickle.loads(snapshot), moves, repeats)
     acceptance = (timed.accepted - warm.accepted) / moves
     relists = (timed.stats()["relists"] - warm.stats()["relists"]) / moves
     del snapshot, timed
@@ -194,38 +192,47 @@ def measure(n_target, density, move, args):
     base = BaselineMC(warm.packing.subset(warm.order), move=move, seed=args.seed)
     base_moves = round(args.baseline_sweeps * n)
     repeats = min(50, max(args.repeats, math.ceil(args.min_moves / 4 / base_moves)))
-    base_rate, _ = best_rate(lambda: copy.deepcopy(base), base_moves, repeats)
+    base_rate, *_ = best_rate(lambda: copy.deepcopy(base), base_moves, repeats)
     return dict(n=n, p=density, move=move, acceptance=acceptance, rate=rate, base_rate=base_rate,
                 peak_mb=peak / 1e6, state_mb=state_mb, relists=relists)
 
 
 def measure_checkerboard(n_target, density, args):
-    """Rows of the checkerboard table at one N: the sequential Metropolis rate, then one row per thread count."""
+    """Rows of the checkerboard table at one N: the sequential Metropolis rate, then one row per thread count.
+
+    The schedules and thread counts are timed in turn, round after round
+    (at least ``args.repeats`` rounds), and each keeps its fastest round: a
+    slow spell of a shared machine then falls on every configuration alike
+    instead of on one of them, which keeps the speed-ups meaningful.
+    """
     cells = max(1, round((n_target / 4) ** (1 / 3)))
     start = fcc_packing(density, cells)
     n = start.n
     moves = args.parallel_sweeps * n
-    repeats = min(20, max(2, math.ceil(args.min_moves / moves)))
-    sequential = MonteCarlo(start, move="metropolis", seed=args.seed)
-    sequential.run(args.warmup)
-    snapshot = pickle.dumps(sequential)
-    del sequential
-    seq_cpu = []
-    seq_rate, _ = best_rate(lambda: pickle.loads(snapshot), moves, repeats, cpu=seq_cpu)
-    warm = MonteCarlo(start, move="metropolis", seed=args.seed, schedule="checkerboard")
-    warm.run(args.warmup)
-    snapshot = pickle.dumps(warm)
+    repeats = min(20, max(args.repeats, math.ceil(args.min_moves / moves)))
+    snapshots = {}
+    for schedule in ("sequential", "checkerboard"):
+        warm = MonteCarlo(start, move="metropolis", seed=args.seed, schedule=schedule)
+        warm.run(args.warmup)
+        snapshots[schedule] = pickle.dumps(warm)
+    before = warm.stats()  # of the warmed-up checkerboard state
+    configs = [("sequential", 1)] + [("checkerboard", t) for t in args.threads]
+    best = {c: [0.0, 0.0, None] for c in configs}  # moves/s, moves per CPU s, last timed engine
+    for _ in range(repeats):
+        for config in configs:
+            rate, cpu, best[config][2] = best_rate(lambda: pickle.loads(snapshots[config[0]]), moves, 1,
+                                                   config[1])
+            best[config][:2] = max(best[config][0], rate), max(best[config][1], cpu)
+    seq_rate, seq_cpu, _ = best[configs[0]]
     rows, results = [], []
-    for threads in args.threads:
-        cpu = []
-        rate, timed = best_rate(lambda: pickle.loads(snapshot), moves, repeats, threads, cpu)
+    for config in configs[1:]:
+        rate, cpu, timed = best[config]
         results.append(timed.centres)
-        st, before = timed.stats(), warm.stats()
-        rows.append(dict(n=n, p=density, threads=threads, rate=rate, seq_rate=seq_rate, cpu=cpu[0], seq_cpu=seq_cpu[0],
+        st = timed.stats()
+        rows.append(dict(n=n, p=density, threads=config[1], rate=rate, seq_rate=seq_rate, cpu=cpu, seq_cpu=seq_cpu,
                          acceptance=(st["accepted"] - before["accepted"]) / moves,
                          outside=(st["outside_domain"] - before["outside_domain"]) / moves,
                          domains="×".join(map(str, st["domains"])), width=st["domain_width"][0]))
-        del timed
     same = all(np.array_equal(c, results[0]) for c in results[1:])
     for row in rows:
         row["rate1"], row["same"] = rows[0]["rate"] if args.threads[0] == 1 else math.nan, same
@@ -312,8 +319,9 @@ def main(argv=None):
            table(rows), "", scaling(rows), ""] if rows else []),
         *(["## Checkerboard schedule (Metropolis, parallel)", "",
            f"FCC start, {args.warmup:g} untimed sweeps of each schedule, then {args.parallel_sweeps} timed sweeps "
-           "from that state, best of repeats (at least 2, up to "
-           f"{args.min_moves:.3g} timed trial moves). Default step R/5 and skin. Per core: trial moves/s divided by "
+           "from that state; the sequential schedule and every thread count are timed in turn, round after "
+           f"round (at least {args.repeats} rounds, up to {args.min_moves:.3g} timed trial moves), and each "
+           "keeps its fastest round, so that a slow spell of the machine falls on all of them alike. Default step R/5 and skin. Per core: trial moves/s divided by "
            "the threads; per CPU second: trial moves per second of process CPU time (all threads), the "
            "steadier figure on a loaded machine. Sequential: the sequential Metropolis schedule (one thread) timed in the same run from "
            "its own warm-up. Left domain: share of trial moves rejected for leaving their domain. Same bits: the "

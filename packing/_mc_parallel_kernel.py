@@ -71,6 +71,8 @@ from ._mc_kernel import (ACCEPTED, AHEAD, GROW_CELLS, GROW_LISTS, LIST_GRANULE, 
 
 # spheres from which they are sorted by domain in parallel
 _PARALLEL_SORT = 1 << 16
+# int64 entries in a cache line: the padding that keeps rows written by different threads off a shared line
+_LINE = 8
 # columns of the per-domain tallies: the counters of packing._mc_kernel (TRIALS … RELISTS), then
 # the trials rejected because t left the sphere's domain
 OUTSIDE = 4
@@ -352,7 +354,7 @@ def sweeps(S, nbr, cells, ccount, cell_of, box, ncell, grid, seed, first_sweep, 
     stencils = np.empty((pool, 27), np.int64)
     idxs = np.empty((pool, 3, 3), np.int64)
     cnts = np.empty((pool, 3), np.int64)
-    rings = np.empty((pool, AHEAD), np.int64)
+    rings = np.empty((pool, AHEAD + _LINE), np.int64)  # a spare cache line between two threads' rows
     for sweep in range(first_sweep, first_sweep + n_sweeps):
         key = stream_key(seed, sweep, 0)
         for a in range(3):
