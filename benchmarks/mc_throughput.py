@@ -149,16 +149,19 @@ def concurrent_table(rows):
                            "two together / alone"], body, align="r" * 6)
 
 
-def best_rate(make, moves, repeats, threads=None):
+def best_rate(make, moves, repeats, threads=None, settle=0):
     """Fastest of ``repeats`` timings of ``moves`` trial moves, each on a fresh copy of the same
     state (``make()`` returns an object with ``run_moves``), so that every timing does exactly the
     same work (on ``threads`` threads if given); returns (moves/s, moves per CPU second of the
-    process, all its threads, the last copy)."""
+    process, all its threads, the last copy). ``settle`` untimed trial moves run on each copy
+    first: a copy's first sweep also pays for the page faults of its new memory (some 75 ms at
+    N = 1e6), a cost a long run does not have."""
     best = best_cpu = 0.0
     for _ in range(repeats):
         engine = make()
         if threads is not None:
             engine.threads = threads
+        engine.run_moves(settle)
         began, began_cpu = time.perf_counter(), time.process_time()
         engine.run_moves(moves)
         best = max(best, moves / (time.perf_counter() - began))
@@ -184,9 +187,10 @@ def measure(n_target, density, move, args):
     snapshot = pickle.dumps(warm)
     moves = round(args.sweeps * n)
     repeats = min(50, max(args.repeats, math.ceil(args.min_moves / moves)))
-    rate, _, timed = best_rate(lambda: pickle.loads(snapshot), moves, repeats)
-    acceptance = (timed.accepted - warm.accepted) / moves
-    relists = (timed.stats()["relists"] - warm.stats()["relists"]) / moves
+    rate, _, timed = best_rate(lambda: pickle.loads(snapshot), moves, repeats, settle=n)
+    done = timed.trial_moves - warm.trial_moves  # the settling sweep and the timed ones
+    acceptance = (timed.accepted - warm.accepted) / done
+    relists = (timed.stats()["relists"] - warm.stats()["relists"]) / done
     del snapshot, timed
 
     base = BaselineMC(warm.packing.subset(warm.order), move=move, seed=args.seed)
@@ -221,7 +225,7 @@ def measure_checkerboard(n_target, density, args):
     for _ in range(repeats):
         for config in configs:
             rate, cpu, best[config][2] = best_rate(lambda: pickle.loads(snapshots[config[0]]), moves, 1,
-                                                   config[1])
+                                                   config[1], settle=n)
             best[config][:2] = max(best[config][0], rate), max(best[config][1], cpu)
     seq_rate, seq_cpu, _ = best[configs[0]]
     rows, results = [], []
@@ -229,9 +233,10 @@ def measure_checkerboard(n_target, density, args):
         rate, cpu, timed = best[config]
         results.append(timed.centres)
         st = timed.stats()
+        done = st["trial_moves"] - before["trial_moves"]  # the settling sweep and the timed ones
         rows.append(dict(n=n, p=density, threads=config[1], rate=rate, seq_rate=seq_rate, cpu=cpu, seq_cpu=seq_cpu,
-                         acceptance=(st["accepted"] - before["accepted"]) / moves,
-                         outside=(st["outside_domain"] - before["outside_domain"]) / moves,
+                         acceptance=(st["accepted"] - before["accepted"]) / done,
+                         outside=(st["outside_domain"] - before["outside_domain"]) / done,
                          domains="×".join(map(str, st["domains"])), width=st["domain_width"][0]))
     same = all(np.array_equal(c, results[0]) for c in results[1:])
     for row in rows:
@@ -310,19 +315,20 @@ def main(argv=None):
         "(other jobs share the machine: read the numbers as lower bounds).",
         "",
         *([f"FCC start, {args.warmup:g} untimed sweeps, then {args.sweeps:g} timed sweeps (engine) and "
-           f"{args.baseline_sweeps:g} (baseline), both from the same warmed-up state. Each timing is repeated "
-           f"from that state (at least {args.repeats} times, more for small N, up to {args.min_moves:.3g} "
+           f"{args.baseline_sweeps:g} (baseline), both from the same warmed-up state (the engine's copy first "
+           "makes one untimed sweep: a fresh copy's first sweep also pays for the page faults of its new "
+           "memory). Each timing is repeated from that state (at least {args.repeats} times, more for small N, up to {args.min_moves:.3g} "
            "timed trial moves) and the fastest is reported, the machine being shared. Default steps: paper "
-           "R/50 (10 repeats), metropolis R/5; default skin. Acceptance is that of the timed sweeps; "
+           "R/50 (10 repeats), metropolis R/5; default skin. Acceptance is that of the settling and timed sweeps; "
            "re-listed moves are the share of trial moves that took the cell-search path and refreshed a "
            "neighbour list. Peak MB: tracemalloc peak while the engine is built and run (state MB: its arrays).", "",
            table(rows), "", scaling(rows), ""] if rows else []),
         *(["## Checkerboard schedule (Metropolis, parallel)", "",
-           f"FCC start, {args.warmup:g} untimed sweeps of each schedule, then {args.parallel_sweeps} timed sweeps "
-           "from that state; the sequential schedule and every thread count are timed in turn, round after "
+           f"FCC start, {args.warmup:g} untimed sweeps of each schedule, then on a fresh copy of that state one "
+           f"untimed sweep and {args.parallel_sweeps} timed sweeps; the sequential schedule and every thread count are timed in turn, round after "
            f"round (at least {args.repeats} rounds, up to {args.min_moves:.3g} timed trial moves), and each "
-           "keeps its fastest round, so that a slow spell of the machine falls on all of them alike. Default step R/5 and skin. Per core: trial moves/s divided by "
-           "the threads; per CPU second: trial moves per second of process CPU time (all threads), the "
+           "keeps its fastest round, so that a slow spell of the machine falls on all of them alike. Default "
+           "step R/5 and skin. Per core: trial moves/s divided by the threads; per CPU second: trial moves per second of process CPU time (all threads), the "
            "steadier figure on a loaded machine. Sequential: the sequential Metropolis schedule (one thread) timed in the same run from "
            "its own warm-up. Left domain: share of trial moves rejected for leaving their domain. Same bits: the "
            "final centres of every thread count are identical.", "",
