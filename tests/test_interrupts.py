@@ -56,11 +56,13 @@ def _signal_when(path, sig, deadline=60.0):
 def test_signal_mid_run_exits_130_with_the_resume_command(tmp_path, capsys, sig):
     out = tmp_path / "run"
     watcher = _signal_when(out / ck.FILENAME, sig)
+    began = time.monotonic()
     status = main(["generate", "--density", "0.5", "--cells", "4", "--sweeps", "1e6", "--no-progress",
                    "--checkpoint-every", "0.05", "-o", str(out)])
+    seconds = time.monotonic() - began
     watcher.join()
     lines = capsys.readouterr().err.strip().splitlines()
-    assert status == 130, lines
+    assert status == 130, (lines, f"main returned after {seconds:.1f} s", f"handler {signal.getsignal(sig)}")
     assert len(lines) == 1 and lines[0].startswith(f"morphopack: interrupted by {sig.name}: "), lines
     assert f"continue with `morphopack generate --resume {out}`" in lines[0]
     assert {p.name for p in out.iterdir()} == {ck.FILENAME}  # no partial output, no lock, no snapshot left
