@@ -55,14 +55,18 @@ def _signal_when(path, sig, deadline=60.0):
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
 def test_signal_mid_run_exits_130_with_the_resume_command(tmp_path, capsys, sig):
     out = tmp_path / "run"
-    watcher = _signal_when(out / ck.FILENAME, sig)
-    began = time.monotonic()
-    status = main(["generate", "--density", "0.5", "--cells", "4", "--sweeps", "1e6", "--no-progress",
-                   "--checkpoint-every", "0.05", "-o", str(out)])
-    seconds = time.monotonic() - began
-    watcher.join()
+    # a process started in the background by a non-interactive shell (nohup, ``&``) inherits SIGINT
+    # ignored, and Python keeps it so: give it Python's usual handler, as an interactive start has
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        watcher = _signal_when(out / ck.FILENAME, sig)
+        status = main(["generate", "--density", "0.5", "--cells", "4", "--sweeps", "1e6", "--no-progress",
+                       "--checkpoint-every", "0.05", "-o", str(out)])
+        watcher.join()
+    finally:
+        signal.signal(signal.SIGINT, previous)
     lines = capsys.readouterr().err.strip().splitlines()
-    assert status == 130, (lines, f"main returned after {seconds:.1f} s", f"handler {signal.getsignal(sig)}")
+    assert status == 130, lines
     assert len(lines) == 1 and lines[0].startswith(f"morphopack: interrupted by {sig.name}: "), lines
     assert f"continue with `morphopack generate --resume {out}`" in lines[0]
     assert {p.name for p in out.iterdir()} == {ck.FILENAME}  # no partial output, no lock, no snapshot left
