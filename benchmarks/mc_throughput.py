@@ -214,12 +214,12 @@ def measure_checkerboard(n_target, density, args):
     n = start.n
     moves = args.parallel_sweeps * n
     repeats = min(20, max(args.repeats, math.ceil(args.min_moves / moves)))
-    snapshots = {}
+    snapshots, warm_stats = {}, {}
     for schedule in ("sequential", "checkerboard"):
         warm = MonteCarlo(start, move="metropolis", seed=args.seed, schedule=schedule)
         warm.run(args.warmup)
-        snapshots[schedule] = pickle.dumps(warm)
-    before = warm.stats()  # of the warmed-up checkerboard state
+        snapshots[schedule], warm_stats[schedule] = pickle.dumps(warm), warm.stats()
+    before = warm_stats["checkerboard"]
     configs = [("sequential", 1)] + [("checkerboard", t) for t in args.threads]
     best = {c: [0.0, 0.0, None] for c in configs}  # moves/s, moves per CPU s, last timed engine
     for _ in range(repeats):
@@ -317,18 +317,19 @@ def main(argv=None):
         *([f"FCC start, {args.warmup:g} untimed sweeps, then {args.sweeps:g} timed sweeps (engine) and "
            f"{args.baseline_sweeps:g} (baseline), both from the same warmed-up state (the engine's copy first "
            "makes one untimed sweep: a fresh copy's first sweep also pays for the page faults of its new "
-           "memory). Each timing is repeated from that state (at least {args.repeats} times, more for small N, up to {args.min_moves:.3g} "
-           "timed trial moves) and the fastest is reported, the machine being shared. Default steps: paper "
-           "R/50 (10 repeats), metropolis R/5; default skin. Acceptance is that of the settling and timed sweeps; "
-           "re-listed moves are the share of trial moves that took the cell-search path and refreshed a "
+           f"memory). Each timing is repeated from that state (at least {args.repeats} times, more for small "
+           f"N, up to {args.min_moves:.3g} timed trial moves) and the fastest is reported, the machine being "
+           "shared. Default steps: paper R/50 (10 repeats), metropolis R/5; default skin. Acceptance is that "
+           "of the settling and timed sweeps; re-listed moves are the share of trial moves that took the cell-search path and refreshed a "
            "neighbour list. Peak MB: tracemalloc peak while the engine is built and run (state MB: its arrays).", "",
            table(rows), "", scaling(rows), ""] if rows else []),
         *(["## Checkerboard schedule (Metropolis, parallel)", "",
            f"FCC start, {args.warmup:g} untimed sweeps of each schedule, then on a fresh copy of that state one "
-           f"untimed sweep and {args.parallel_sweeps} timed sweeps; the sequential schedule and every thread count are timed in turn, round after "
-           f"round (at least {args.repeats} rounds, up to {args.min_moves:.3g} timed trial moves), and each "
-           "keeps its fastest round, so that a slow spell of the machine falls on all of them alike. Default "
-           "step R/5 and skin. Per core: trial moves/s divided by the threads; per CPU second: trial moves per second of process CPU time (all threads), the "
+           f"untimed sweep and {args.parallel_sweeps} timed sweeps; the sequential schedule and every thread "
+           f"count are timed in turn, round after round (at least {args.repeats} rounds, up to "
+           f"{args.min_moves:.3g} timed trial moves), and each keeps its fastest round, so that a slow spell of "
+           "the machine falls on all of them alike. Default step R/5 and skin. Per core: trial moves/s divided "
+           "by the threads; per CPU second: trial moves per second of process CPU time (all threads), the "
            "steadier figure on a loaded machine. Sequential: the sequential Metropolis schedule (one thread) timed in the same run from "
            "its own warm-up. Left domain: share of trial moves rejected for leaving their domain. Same bits: the "
            "final centres of every thread count are identical.", "",
